@@ -1,0 +1,137 @@
+//! Checks that certify a design problem or its solution: definiteness,
+//! stabilizability and detectability (Popov-Belevitch-Hautus tests) and
+//! closed-loop spectra.
+//!
+//! These use faer's eigenvalue and singular-value decompositions. They decide
+//! pass/fail and give the reported spectra; they never produce a number that
+//! is emitted into a table (see [`crate::dense`] for why).
+
+use crate::design::TimeDomain;
+use faer::{c64, Mat, MatRef};
+
+/// Eigenvalues of a square real matrix as `(re, im)`, sorted by real part then
+/// imaginary part for a stable report order. `None` if the QR algorithm fails.
+pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
+    if a.nrows() == 0 {
+        return Some(Vec::new());
+    }
+    let ev = a.eigenvalues().ok()?;
+    let mut v: Vec<(f64, f64)> = ev.iter().map(|z| (z.re, z.im)).collect();
+    v.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
+    Some(v)
+}
+
+/// Smallest and largest eigenvalue of a symmetric matrix.
+pub fn symmetric_extremes(a: MatRef<'_, f64>) -> Option<(f64, f64)> {
+    if a.nrows() == 0 {
+        return Some((0.0, 0.0));
+    }
+    let ev = a.self_adjoint_eigenvalues(faer::Side::Lower).ok()?;
+    let lo = ev.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = ev.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    Some((lo, hi))
+}
+
+/// Spectral abscissa (continuous) or spectral radius (discrete).
+pub fn stability_margin(domain: TimeDomain, eig: &[(f64, f64)]) -> f64 {
+    match domain {
+        TimeDomain::Continuous => eig.iter().map(|e| e.0).fold(f64::NEG_INFINITY, f64::max),
+        TimeDomain::Discrete => eig
+            .iter()
+            .map(|e| e.0.hypot(e.1))
+            .fold(f64::NEG_INFINITY, f64::max),
+    }
+}
+
+/// Smallest singular value of `[A - lambda I, B]` (`stack = false`) or of
+/// `[A - lambda I; C]` (`stack = true`): zero exactly when the mode at
+/// `lambda` is uncontrollable from `B` / unobservable through `C`.
+fn pbh_sigma_min(
+    a: MatRef<'_, f64>,
+    other: MatRef<'_, f64>,
+    lambda: (f64, f64),
+    stack: bool,
+) -> f64 {
+    let n = a.nrows();
+    let shifted = |i: usize, j: usize| -> c64 {
+        let mut z = c64::new(a[(i, j)], 0.0);
+        if i == j {
+            z -= c64::new(lambda.0, lambda.1);
+        }
+        z
+    };
+    let m: Mat<c64> = if stack {
+        Mat::from_fn(n + other.nrows(), n, |i, j| {
+            if i < n {
+                shifted(i, j)
+            } else {
+                c64::new(other[(i - n, j)], 0.0)
+            }
+        })
+    } else {
+        Mat::from_fn(n, n + other.ncols(), |i, j| {
+            if j < n {
+                shifted(i, j)
+            } else {
+                c64::new(other[(i, j - n)], 0.0)
+            }
+        })
+    };
+    match m.singular_values() {
+        // singular values come sorted in non-increasing order; the test needs
+        // the n-th one (rank n)
+        Ok(s) => s.get(n - 1).copied().unwrap_or(0.0),
+        Err(_) => 0.0,
+    }
+}
+
+/// Relative tolerance of the rank decisions and of "on the boundary".
+pub const RANK_TOL: f64 = 1e-9;
+
+/// Is the mode `lambda` in the closed unstable region (within tolerance)?
+fn is_unstable(domain: TimeDomain, l: (f64, f64), tol: f64) -> bool {
+    match domain {
+        TimeDomain::Continuous => l.0 >= -tol,
+        TimeDomain::Discrete => l.0.hypot(l.1) >= 1.0 - tol,
+    }
+}
+
+/// Is the mode `lambda` on the stability boundary (within tolerance)?
+fn is_on_boundary(domain: TimeDomain, l: (f64, f64), tol: f64) -> bool {
+    match domain {
+        TimeDomain::Continuous => l.0.abs() <= tol,
+        TimeDomain::Discrete => (l.0.hypot(l.1) - 1.0).abs() <= tol,
+    }
+}
+
+/// First eigenvalue of `A` in the closed unstable region that is
+/// uncontrollable from `B`, if any.
+pub fn uncontrollable_unstable_mode(
+    domain: TimeDomain,
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    eig_a: &[(f64, f64)],
+) -> Option<(f64, f64)> {
+    let scale = crate::dense::fro(a).max(crate::dense::fro(b)).max(1.0);
+    eig_a.iter().copied().find(|&l| {
+        is_unstable(domain, l, RANK_TOL * scale)
+            && pbh_sigma_min(a, b, l, false) <= RANK_TOL * scale
+    })
+}
+
+/// First eigenvalue of `A` on the stability boundary that is unobservable
+/// through `C` (any factor of the state weight), if any. Such a mode makes the
+/// Hamiltonian/symplectic pencil have eigenvalues on the boundary, and no
+/// stabilizing solution exists.
+pub fn unobservable_boundary_mode(
+    domain: TimeDomain,
+    a: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    eig_a: &[(f64, f64)],
+) -> Option<(f64, f64)> {
+    let scale = crate::dense::fro(a).max(crate::dense::fro(c)).max(1.0);
+    eig_a.iter().copied().find(|&l| {
+        is_on_boundary(domain, l, RANK_TOL * scale)
+            && pbh_sigma_min(a, c, l, true) <= RANK_TOL * scale
+    })
+}

@@ -1,0 +1,613 @@
+//! Continuous and discrete algebraic Riccati equations, and the LQR gain.
+//!
+//! With cost `x'Qx + u'Ru + 2x'Su`:
+//!
+//! ```text
+//! CARE: A'P + PA - (PB + S) R^-1 (B'P + S') + Q = 0,        K = R^-1 (B'P + S')
+//! DARE: A'PA - P - (A'PB + S)(R + B'PB)^-1 (B'PA + S') + Q = 0,
+//!                                                          K = (R + B'PB)^-1 (B'PA + S')
+//! ```
+//!
+//! and the control law `u = u_trim - K (x - x_ref)`.
+//!
+//! # Method, and why
+//! SciPy and MATLAB use the Laub / Arnold-Laub Schur method: an ordered real
+//! Schur (or QZ) form of the Hamiltonian (symplectic) pencil. No Rust crate
+//! exposes Schur reordering, so we use the **structure-preserving doubling
+//! algorithm** (SDA; Chu, Fan, Lin, Wang 2004 for the DARE; Chu, Fan, Lin 2005
+//! for the CARE through a Cayley transform):
+//!
+//! * it needs only products and linear solves of `n x n` matrices (no
+//!   eigenvectors, no reordering), so it runs on the deterministic kernels of
+//!   [`crate::dense`] and gives bit-identical results on every machine;
+//! * it converges quadratically and globally to the *stabilizing* solution
+//!   whenever one exists (`(A, B)` stabilizable, no unobservable mode of
+//!   `(A, Q)` on the stability boundary), even with singular `A` in the
+//!   discrete case, and it keeps the symmetric iterates symmetric;
+//! * unlike Newton-Kleinman alone it needs no stabilizing initial gain, and
+//!   unlike the matrix sign function it works on `n x n` rather than
+//!   `2n x 2n` matrices.
+//!
+//! Doubling can lose a few digits when the closed loop has poles very close
+//! to the boundary, so the result is finished by up to three Newton steps
+//! (Kleinman for CARE, Hewer for DARE; each a Lyapunov/Stein solve, see
+//! [`super::refine`]) whenever the relative residual is above `1e-13`, each
+//! kept only if it lowers the residual. The problem is checked before solving
+//! (shapes, finiteness, symmetry, `R > 0`, `Q - S R^-1 S' >= 0`, PBH tests
+//! for stabilizability and boundary detectability) and the solution after it
+//! (closed-loop spectrum strictly stable, residual reported): a
+//! non-stabilizing solution is an error, never a silent result.
+//!
+//! The CARE is mapped to a symplectic pencil in standard form by the Cayley
+//! transform with shift `gamma > 0` (`A_g = A - gamma I`,
+//! `W = A_g' + H A_g^-1 G`):
+//! `E_0 = I + 2 gamma W^-T`, `G_0 = 2 gamma A_g^-1 G W^-1`,
+//! `H_0 = 2 gamma W^-1 H A_g^-1`, after which the same doubling applies.
+
+use super::certify;
+use super::refine;
+use super::TimeDomain;
+use crate::dense::{self, Lu};
+use faer::{Mat, MatRef};
+
+/// A Riccati problem. `S` is the optional state-input cross weight.
+#[derive(Debug, Clone, Copy)]
+pub struct RiccatiProblem<'a> {
+    /// Continuous (CARE) or discrete (DARE).
+    pub domain: TimeDomain,
+    /// State matrix, `n x n`.
+    pub a: MatRef<'a, f64>,
+    /// Input matrix, `n x m`.
+    pub b: MatRef<'a, f64>,
+    /// State weight, `n x n`, symmetric positive semidefinite.
+    pub q: MatRef<'a, f64>,
+    /// Input weight, `m x m`, symmetric positive definite.
+    pub r: MatRef<'a, f64>,
+    /// Cross weight, `n x m`.
+    pub s: Option<MatRef<'a, f64>>,
+}
+
+/// The stabilizing solution and its certificate.
+#[derive(Debug, Clone)]
+pub struct RiccatiSolution {
+    /// Stabilizing solution `P` (symmetric).
+    pub p: Mat<f64>,
+    /// Gain `K` (`m x n`) for `u = u_trim - K (x - x_ref)`.
+    pub k: Mat<f64>,
+    /// Relative residual `|Res(P)|_F / (sum of the Frobenius norms of its terms)`.
+    pub residual: f64,
+    /// Eigenvalues of `A - B K` as `(re, im)`.
+    pub closed_loop_eigenvalues: Vec<(f64, f64)>,
+    /// Spectral abscissa (continuous, `< 0`) or spectral radius (discrete, `< 1`)
+    /// of the closed loop.
+    pub stability_margin: f64,
+    /// Doubling steps.
+    pub iterations: usize,
+    /// Newton correction steps kept.
+    pub refinements: usize,
+}
+
+/// Why a Riccati problem could not be solved. Every message names the
+/// condition that failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RiccatiError {
+    /// A matrix has the wrong shape.
+    #[error("{matrix} is {rows}x{cols} but must be {want_rows}x{want_cols} ({why})")]
+    Dimension {
+        /// Matrix name.
+        matrix: &'static str,
+        /// Rows found.
+        rows: usize,
+        /// Columns found.
+        cols: usize,
+        /// Rows needed.
+        want_rows: usize,
+        /// Columns needed.
+        want_cols: usize,
+        /// Which dimension fixes it.
+        why: &'static str,
+    },
+    /// A matrix entry is NaN or infinite.
+    #[error("{matrix}[{row}][{col}] is not finite ({value})")]
+    NonFinite {
+        /// Matrix name.
+        matrix: &'static str,
+        /// Row (0-based).
+        row: usize,
+        /// Column (0-based).
+        col: usize,
+        /// The value.
+        value: f64,
+    },
+    /// A weight is not symmetric.
+    #[error(
+        "{matrix} is not symmetric: {matrix}[{row}][{col}] - {matrix}[{col}][{row}] = {gap:.3e}"
+    )]
+    NotSymmetric {
+        /// Matrix name.
+        matrix: &'static str,
+        /// Row of the worst pair.
+        row: usize,
+        /// Column of the worst pair.
+        col: usize,
+        /// The asymmetry.
+        gap: f64,
+    },
+    /// `R` is not positive definite.
+    #[error("R is not positive definite: smallest eigenvalue {min_eigenvalue:.6e}")]
+    RNotPositiveDefinite {
+        /// Smallest eigenvalue of `R`.
+        min_eigenvalue: f64,
+    },
+    /// `Q` (or `Q - S R^-1 S'` with a cross term) is not positive semidefinite.
+    #[error("{what} is not positive semidefinite: smallest eigenvalue {min_eigenvalue:.6e}")]
+    QNotPositiveSemidefinite {
+        /// `Q` or `Q - S R^-1 S'`.
+        what: &'static str,
+        /// Its smallest eigenvalue.
+        min_eigenvalue: f64,
+    },
+    /// An unstable or marginal mode cannot be moved by any input.
+    #[error("(A, B) is not stabilizable: the mode at eigenvalue {re} {im:+}i is {where_} and uncontrollable")]
+    NotStabilizable {
+        /// Real part.
+        re: f64,
+        /// Imaginary part.
+        im: f64,
+        /// `unstable` or `on the stability boundary`.
+        where_: &'static str,
+    },
+    /// A mode on the stability boundary is invisible to the state weight.
+    #[error("(A, Q) is not detectable: the mode at eigenvalue {re} {im:+}i lies on the stability boundary and is unobservable through Q, so the Hamiltonian has eigenvalues on the boundary and no stabilizing solution exists; give that mode a weight in Q")]
+    NotDetectable {
+        /// Real part.
+        re: f64,
+        /// Imaginary part.
+        im: f64,
+    },
+    /// The doubling iteration did not converge.
+    #[error("no convergence: structure-preserving doubling stopped after {iterations} steps with relative change {change:.3e}")]
+    NoConvergence {
+        /// Steps taken.
+        iterations: usize,
+        /// Last relative change of the iterate.
+        change: f64,
+    },
+    /// A matrix that must be inverted was singular.
+    #[error("numerical breakdown: {what} is singular (pivot ratio {pivot_ratio:.3e})")]
+    Breakdown {
+        /// Which matrix.
+        what: &'static str,
+        /// Smallest over largest pivot.
+        pivot_ratio: f64,
+    },
+    /// The computed solution does not stabilize the closed loop.
+    #[error("the computed solution does not stabilize the closed loop: {measure} = {margin:.6e} (must be {bound}); relative residual {residual:.3e}")]
+    NotStabilizing {
+        /// `spectral abscissa` or `spectral radius`.
+        measure: &'static str,
+        /// Its value.
+        margin: f64,
+        /// The bound it violates.
+        bound: &'static str,
+        /// Relative residual of the returned `P`.
+        residual: f64,
+    },
+    /// An eigenvalue computation failed.
+    #[error("eigenvalue computation of {what} did not converge")]
+    Eigen {
+        /// Which matrix.
+        what: &'static str,
+    },
+}
+
+/// Solves the CARE.
+pub fn care(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    q: MatRef<'_, f64>,
+    r: MatRef<'_, f64>,
+) -> Result<RiccatiSolution, RiccatiError> {
+    solve(&RiccatiProblem {
+        domain: TimeDomain::Continuous,
+        a,
+        b,
+        q,
+        r,
+        s: None,
+    })
+}
+
+/// Solves the DARE.
+pub fn dare(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    q: MatRef<'_, f64>,
+    r: MatRef<'_, f64>,
+) -> Result<RiccatiSolution, RiccatiError> {
+    solve(&RiccatiProblem {
+        domain: TimeDomain::Discrete,
+        a,
+        b,
+        q,
+        r,
+        s: None,
+    })
+}
+
+fn check_shape(
+    matrix: &'static str,
+    m: MatRef<'_, f64>,
+    want: (usize, usize),
+    why: &'static str,
+) -> Result<(), RiccatiError> {
+    if (m.nrows(), m.ncols()) != want {
+        return Err(RiccatiError::Dimension {
+            matrix,
+            rows: m.nrows(),
+            cols: m.ncols(),
+            want_rows: want.0,
+            want_cols: want.1,
+            why,
+        });
+    }
+    Ok(())
+}
+
+fn check_finite(matrix: &'static str, m: MatRef<'_, f64>) -> Result<(), RiccatiError> {
+    for i in 0..m.nrows() {
+        for j in 0..m.ncols() {
+            let value = m[(i, j)];
+            if !value.is_finite() {
+                return Err(RiccatiError::NonFinite {
+                    matrix,
+                    row: i,
+                    col: j,
+                    value,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_symmetric(matrix: &'static str, m: MatRef<'_, f64>) -> Result<(), RiccatiError> {
+    let scale = (0..m.ncols())
+        .flat_map(|j| (0..m.nrows()).map(move |i| (i, j)))
+        .fold(0.0f64, |s, (i, j)| s.max(m[(i, j)].abs()));
+    let mut worst = (0.0, 0, 0);
+    for i in 0..m.nrows() {
+        for j in i + 1..m.ncols() {
+            let gap = m[(i, j)] - m[(j, i)];
+            if gap.abs() > worst.0 {
+                worst = (gap.abs(), i, j);
+            }
+        }
+    }
+    if worst.0 > 1e-12 * scale.max(f64::MIN_POSITIVE) {
+        let (i, j) = (worst.1, worst.2);
+        return Err(RiccatiError::NotSymmetric {
+            matrix,
+            row: i,
+            col: j,
+            gap: m[(i, j)] - m[(j, i)],
+        });
+    }
+    Ok(())
+}
+
+/// Validated and reduced form: `A~ = A - B R^-1 S'`, `G = B R^-1 B'`,
+/// `H = Q - S R^-1 S'` (symmetric).
+struct Reduced {
+    at: Mat<f64>,
+    g: Mat<f64>,
+    h: Mat<f64>,
+}
+
+fn validate(pr: &RiccatiProblem<'_>) -> Result<Reduced, RiccatiError> {
+    let n = pr.a.nrows();
+    check_shape("A", pr.a, (n, n), "A must be square")?;
+    let m = pr.b.ncols();
+    check_shape("B", pr.b, (n, m), "B needs one row per state")?;
+    check_shape("Q", pr.q, (n, n), "one row and column per state")?;
+    check_shape("R", pr.r, (m, m), "one row and column per input")?;
+    if let Some(s) = pr.s {
+        check_shape("S", s, (n, m), "one row per state, one column per input")?;
+    }
+    if m == 0 {
+        return Err(RiccatiError::Dimension {
+            matrix: "B",
+            rows: n,
+            cols: 0,
+            want_rows: n,
+            want_cols: 1,
+            why: "at least one input is needed",
+        });
+    }
+    check_finite("A", pr.a)?;
+    check_finite("B", pr.b)?;
+    check_finite("Q", pr.q)?;
+    check_finite("R", pr.r)?;
+    if let Some(s) = pr.s {
+        check_finite("S", s)?;
+    }
+    check_symmetric("Q", pr.q)?;
+    check_symmetric("R", pr.r)?;
+    let r = dense::symmetrize(pr.r);
+    let q = dense::symmetrize(pr.q);
+
+    let (rmin, rmax) =
+        certify::symmetric_extremes(r.as_ref()).ok_or(RiccatiError::Eigen { what: "R" })?;
+    let r_floor = (m as f64) * f64::EPSILON * rmax.abs().max(f64::MIN_POSITIVE);
+    if rmin.is_nan() || rmin <= r_floor {
+        return Err(RiccatiError::RNotPositiveDefinite {
+            min_eigenvalue: rmin,
+        });
+    }
+    let rlu = Lu::new(r.as_ref()).map_err(|e| RiccatiError::Breakdown {
+        what: "R",
+        pivot_ratio: e.pivot_ratio,
+    })?;
+    let rinv_bt = rlu.solve(pr.b.transpose());
+    let g = dense::symmetrize(dense::mul(pr.b, rinv_bt.as_ref()).as_ref());
+    let (at, h, what) = match pr.s {
+        None => (pr.a.to_owned(), q, "Q"),
+        Some(s) => {
+            let rinv_st = rlu.solve(s.transpose());
+            let at = &pr.a.to_owned() - &dense::mul(pr.b, rinv_st.as_ref());
+            let h = dense::symmetrize((&q - &dense::mul(s, rinv_st.as_ref())).as_ref());
+            (at, h, "Q - S R^-1 S'")
+        }
+    };
+    let (hmin, hmax) =
+        certify::symmetric_extremes(h.as_ref()).ok_or(RiccatiError::Eigen { what: "Q" })?;
+    if hmin < -1e-12 * hmax.abs().max(1e-300) * (n as f64) {
+        return Err(RiccatiError::QNotPositiveSemidefinite {
+            what,
+            min_eigenvalue: hmin,
+        });
+    }
+
+    let eig_a = certify::eigenvalues(at.as_ref()).ok_or(RiccatiError::Eigen { what: "A" })?;
+    if let Some(l) = certify::uncontrollable_unstable_mode(pr.domain, at.as_ref(), pr.b, &eig_a) {
+        let boundary = match pr.domain {
+            TimeDomain::Continuous => l.0.abs() <= 1e-8,
+            TimeDomain::Discrete => (l.0.hypot(l.1) - 1.0).abs() <= 1e-8,
+        };
+        return Err(RiccatiError::NotStabilizable {
+            re: l.0,
+            im: l.1,
+            where_: if boundary {
+                "on the stability boundary"
+            } else {
+                "unstable"
+            },
+        });
+    }
+    if let Some(l) = certify::unobservable_boundary_mode(pr.domain, at.as_ref(), h.as_ref(), &eig_a)
+    {
+        return Err(RiccatiError::NotDetectable { re: l.0, im: l.1 });
+    }
+    Ok(Reduced { at, g, h })
+}
+
+/// Doubling: `W = I + G H`, `A <- A W^-1 A`, `G <- G + A W^-1 G A'`,
+/// `H <- H + A' H W^-1 A`; `H` converges to the stabilizing solution.
+fn doubling(
+    mut a: Mat<f64>,
+    mut g: Mat<f64>,
+    mut h: Mat<f64>,
+) -> Result<(Mat<f64>, usize), RiccatiError> {
+    const MAX_STEPS: usize = 80;
+    let mut change = f64::INFINITY;
+    for k in 1..=MAX_STEPS {
+        let w = dense::add_diag(dense::mul(g.as_ref(), h.as_ref()).as_ref(), 1.0);
+        let lu = Lu::new(w.as_ref()).map_err(|e| RiccatiError::Breakdown {
+            what: "I + G H in the doubling step",
+            pivot_ratio: e.pivot_ratio,
+        })?;
+        let wa = lu.solve(a.as_ref());
+        let wg = lu.solve(g.as_ref());
+        let a_next = dense::mul(a.as_ref(), wa.as_ref());
+        let g_next = dense::symmetrize(
+            (&g + &dense::mul_nt(dense::mul(a.as_ref(), wg.as_ref()).as_ref(), a.as_ref()))
+                .as_ref(),
+        );
+        let dh = dense::mul_tn(a.as_ref(), dense::mul(h.as_ref(), wa.as_ref()).as_ref());
+        let h_next = dense::symmetrize((&h + &dh).as_ref());
+        if !dense::all_finite(h_next.as_ref()) || !dense::all_finite(a_next.as_ref()) {
+            return Err(RiccatiError::NoConvergence {
+                iterations: k,
+                change,
+            });
+        }
+        change = dense::fro(dh.as_ref()) / dense::fro(h_next.as_ref()).max(f64::MIN_POSITIVE);
+        (a, g, h) = (a_next, g_next, h_next);
+        if change <= 1e-13 {
+            return Ok((h, k));
+        }
+    }
+    Err(RiccatiError::NoConvergence {
+        iterations: MAX_STEPS,
+        change,
+    })
+}
+
+/// Cayley transform of the CARE to standard symplectic form (module docs).
+/// `(E_0, G_0, H_0)` of a symplectic pencil in standard form.
+type Sympl = (Mat<f64>, Mat<f64>, Mat<f64>);
+
+fn cayley(r: &Reduced) -> Result<Sympl, RiccatiError> {
+    let n = r.at.nrows();
+    let fa = dense::fro(r.at.as_ref()) / (n as f64).sqrt();
+    let fgh = (dense::fro(r.g.as_ref()) * dense::fro(r.h.as_ref())).sqrt() / (n as f64).sqrt();
+    let mut gamma = fa.max(fgh).max(1e-6);
+    let mut last = 0.0;
+    for _ in 0..6 {
+        let ag = dense::add_diag(r.at.as_ref(), -gamma);
+        if let Ok(ag_lu) = Lu::new(ag.as_ref()) {
+            if ag_lu.pivot_ratio > 1e-8 {
+                let agi_g = ag_lu.solve(r.g.as_ref());
+                let w = &ag.transpose().to_owned() + &dense::mul(r.h.as_ref(), agi_g.as_ref());
+                match Lu::new(w.as_ref()) {
+                    Ok(w_lu) if w_lu.pivot_ratio > 1e-10 => {
+                        let id = Mat::<f64>::identity(n, n);
+                        let e0 = &id
+                            + &dense::scale(
+                                w_lu.solve_transpose(id.as_ref()).as_ref(),
+                                2.0 * gamma,
+                            );
+                        // G0 = 2g A_g^-1 G W^-1 = 2g (W^-T (A_g^-1 G)^T)^T
+                        let g0 = dense::symmetrize(
+                            dense::scale(
+                                w_lu.solve_transpose(agi_g.transpose()).transpose(),
+                                2.0 * gamma,
+                            )
+                            .as_ref(),
+                        );
+                        // H0 = 2g W^-1 H A_g^-1 = 2g W^-1 (A_g^-T H)^T
+                        let agt_h = ag_lu.solve_transpose(r.h.as_ref());
+                        let h0 = dense::symmetrize(
+                            dense::scale(w_lu.solve(agt_h.transpose()).as_ref(), 2.0 * gamma)
+                                .as_ref(),
+                        );
+                        return Ok((e0, g0, h0));
+                    }
+                    Ok(w_lu) => last = w_lu.pivot_ratio,
+                    Err(e) => last = e.pivot_ratio,
+                }
+            } else {
+                last = ag_lu.pivot_ratio;
+            }
+        }
+        gamma *= 1.93;
+    }
+    Err(RiccatiError::Breakdown {
+        what: "the Cayley transform (A - gamma I or W)",
+        pivot_ratio: last,
+    })
+}
+
+/// Residual, relative residual and gain of `P` for the original problem.
+fn assess(
+    pr: &RiccatiProblem<'_>,
+    p: MatRef<'_, f64>,
+) -> Result<(Mat<f64>, f64, Mat<f64>), RiccatiError> {
+    let (a, b) = (pr.a, pr.b);
+    let pb = dense::mul(p, b);
+    match pr.domain {
+        TimeDomain::Continuous => {
+            // K = R^-1 (B'P + S')
+            let mut bt_p = pb.transpose().to_owned();
+            if let Some(s) = pr.s {
+                bt_p = &bt_p + &s.transpose().to_owned();
+            }
+            let rlu = Lu::new(pr.r).map_err(|e| RiccatiError::Breakdown {
+                what: "R",
+                pivot_ratio: e.pivot_ratio,
+            })?;
+            let k = rlu.solve(bt_p.as_ref());
+            let at_p = dense::mul_tn(a, p);
+            let quad = dense::mul_tn(bt_p.as_ref(), k.as_ref());
+            let res = dense::symmetrize(
+                (&(&(&at_p + at_p.transpose()) - &quad) + &pr.q.to_owned()).as_ref(),
+            );
+            let denom =
+                2.0 * dense::fro(at_p.as_ref()) + dense::fro(quad.as_ref()) + dense::fro(pr.q);
+            Ok((
+                res.clone(),
+                dense::fro(res.as_ref()) / denom.max(f64::MIN_POSITIVE),
+                k,
+            ))
+        }
+        TimeDomain::Discrete => {
+            // K = (R + B'PB)^-1 (B'PA + S')
+            let btpb = dense::mul_tn(b, pb.as_ref());
+            let lhs = dense::symmetrize((&pr.r.to_owned() + &btpb).as_ref());
+            let mut rhs = dense::mul_tn(pb.as_ref(), a);
+            if let Some(s) = pr.s {
+                rhs = &rhs + &s.transpose().to_owned();
+            }
+            let lu = Lu::new(lhs.as_ref()).map_err(|e| RiccatiError::Breakdown {
+                what: "R + B'PB",
+                pivot_ratio: e.pivot_ratio,
+            })?;
+            let k = lu.solve(rhs.as_ref());
+            let atpa = dense::mul_tn(a, dense::mul(p, a).as_ref());
+            let quad = dense::mul_tn(rhs.as_ref(), k.as_ref());
+            let res = dense::symmetrize(
+                (&(&(&atpa - &p.to_owned()) - &quad) + &pr.q.to_owned()).as_ref(),
+            );
+            let denom = dense::fro(atpa.as_ref())
+                + dense::fro(p)
+                + dense::fro(quad.as_ref())
+                + dense::fro(pr.q);
+            Ok((
+                res.clone(),
+                dense::fro(res.as_ref()) / denom.max(f64::MIN_POSITIVE),
+                k,
+            ))
+        }
+    }
+}
+
+/// Solves a CARE or DARE, certifies the result, and returns `P`, `K` and the
+/// closed-loop spectrum.
+pub fn solve(pr: &RiccatiProblem<'_>) -> Result<RiccatiSolution, RiccatiError> {
+    let red = validate(pr)?;
+    let (a0, g0, h0) = match pr.domain {
+        TimeDomain::Discrete => (red.at.clone(), red.g.clone(), red.h.clone()),
+        TimeDomain::Continuous => cayley(&red)?,
+    };
+    let (mut p, iterations) = doubling(a0, g0, h0)?;
+    let (mut res, mut rel, mut k) = assess(pr, p.as_ref())?;
+    let mut refinements = 0;
+    for _ in 0..3 {
+        if rel <= 1e-13 {
+            break;
+        }
+        let acl = &pr.a.to_owned() - &dense::mul(pr.b, k.as_ref());
+        let delta = match pr.domain {
+            TimeDomain::Continuous => refine::lyapunov(acl.as_ref(), res.as_ref()),
+            TimeDomain::Discrete => refine::stein(acl.as_ref(), res.as_ref()),
+        };
+        let Some(delta) = delta else { break };
+        let p_new = dense::symmetrize((&p + &delta).as_ref());
+        let (res_new, rel_new, k_new) = assess(pr, p_new.as_ref())?;
+        if rel_new.is_nan() || rel_new >= rel {
+            break;
+        }
+        (p, res, rel, k) = (p_new, res_new, rel_new, k_new);
+        refinements += 1;
+    }
+    let acl = &pr.a.to_owned() - &dense::mul(pr.b, k.as_ref());
+    let eig = certify::eigenvalues(acl.as_ref()).ok_or(RiccatiError::Eigen {
+        what: "the closed loop A - B K",
+    })?;
+    let margin = certify::stability_margin(pr.domain, &eig);
+    let stable = match pr.domain {
+        TimeDomain::Continuous => margin < 0.0,
+        TimeDomain::Discrete => margin < 1.0,
+    };
+    if !stable || !rel.is_finite() {
+        let (measure, bound) = match pr.domain {
+            TimeDomain::Continuous => ("spectral abscissa", "< 0"),
+            TimeDomain::Discrete => ("spectral radius", "< 1"),
+        };
+        return Err(RiccatiError::NotStabilizing {
+            measure,
+            margin,
+            bound,
+            residual: rel,
+        });
+    }
+    Ok(RiccatiSolution {
+        p,
+        k,
+        residual: rel,
+        closed_loop_eigenvalues: eig,
+        stability_margin: margin,
+        iterations,
+        refinements,
+    })
+}

@@ -1,0 +1,184 @@
+//! Linearization at an operating point and exact zero-order-hold discretization.
+
+use crate::dense::{self, Lu};
+use crate::model::{jacobians, Dynamics};
+use faer::{Mat, MatRef};
+
+/// A linearization `dx' = A dx + B du` about `(x, u)`.
+#[derive(Debug, Clone)]
+pub struct Linearization {
+    /// `df/dx`.
+    pub a: Mat<f64>,
+    /// `df/du`.
+    pub b: Mat<f64>,
+}
+
+/// Exact Jacobians of the model at `(x, u)` (forward-mode dual numbers).
+pub fn linearize<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64]) -> Linearization {
+    let (a, b) = jacobians(model, x, u);
+    Linearization { a, b }
+}
+
+/// Why a discretization failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DiscretizeError {
+    /// The rate is not a positive finite number.
+    #[error("controller rate must be a positive finite number of Hz, got {0}")]
+    BadRate(f64),
+    /// `A` or `B` has NaN or infinite entries.
+    #[error("cannot discretize: the continuous-time matrices are not finite")]
+    NonFinite,
+    /// The Pade denominator was singular (cannot happen for finite input; kept
+    /// as a typed error rather than a panic).
+    #[error("matrix exponential: singular Pade denominator")]
+    Singular,
+}
+
+/// Exact zero-order hold of `(A, B)` with period `1 / rate_hz`:
+/// `exp([[A, B], [0, 0]] T) = [[A_d, B_d], [0, I]]`.
+pub fn zoh(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    rate_hz: f64,
+) -> Result<(Mat<f64>, Mat<f64>), DiscretizeError> {
+    if !(rate_hz.is_finite() && rate_hz > 0.0) {
+        return Err(DiscretizeError::BadRate(rate_hz));
+    }
+    if !dense::all_finite(a) || !dense::all_finite(b) {
+        return Err(DiscretizeError::NonFinite);
+    }
+    let (n, m) = (a.nrows(), b.ncols());
+    let t = 1.0 / rate_hz;
+    let aug = Mat::from_fn(n + m, n + m, |i, j| match (i < n, j < n) {
+        (true, true) => a[(i, j)] * t,
+        (true, false) => b[(i, j - n)] * t,
+        _ => 0.0,
+    });
+    let e = expm(aug.as_ref())?;
+    let ad = Mat::from_fn(n, n, |i, j| e[(i, j)]);
+    let bd = Mat::from_fn(n, m, |i, j| e[(i, n + j)]);
+    Ok((ad, bd))
+}
+
+/// Pade(13) coefficients (Higham 2005, "The scaling and squaring method for
+/// the matrix exponential revisited", Table 2.2 / Algorithm 2.3).
+const PADE13: [f64; 14] = [
+    64764752532480000.0,
+    32382376266240000.0,
+    7771770303897600.0,
+    1187353796428800.0,
+    129060195264000.0,
+    10559470521600.0,
+    670442572800.0,
+    33522128640.0,
+    1323241920.0,
+    40840800.0,
+    960960.0,
+    16380.0,
+    182.0,
+    1.0,
+];
+/// Largest 1-norm for which Pade(13) without scaling reaches unit roundoff.
+const THETA13: f64 = 5.371920351148152;
+
+/// Matrix exponential by scaling and squaring with the [13/13] Pade
+/// approximant (Higham 2005): `exp(M) = r13(M / 2^s)^(2^s)` with
+/// `s = max(0, ceil(log2(|M|_1 / theta13)))`.
+pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>, DiscretizeError> {
+    let n = m.nrows();
+    let norm = dense::norm1(m);
+    let s = if norm > THETA13 {
+        (norm / THETA13).log2().ceil() as i32
+    } else {
+        0
+    };
+    let a = dense::scale(m, 0.5f64.powi(s));
+    let a2 = dense::mul(a.as_ref(), a.as_ref());
+    let a4 = dense::mul(a2.as_ref(), a2.as_ref());
+    let a6 = dense::mul(a4.as_ref(), a2.as_ref());
+    let id = Mat::<f64>::identity(n, n);
+    let b = &PADE13;
+    let lin = |c6: f64, c4: f64, c2: f64, c0: f64| -> Mat<f64> {
+        Mat::from_fn(n, n, |i, j| {
+            c6 * a6[(i, j)] + c4 * a4[(i, j)] + c2 * a2[(i, j)] + c0 * id[(i, j)]
+        })
+    };
+    // U = A [A6 (b13 A6 + b11 A4 + b9 A2) + b7 A6 + b5 A4 + b3 A2 + b1 I]
+    let u_inner = dense::mul(a6.as_ref(), lin(b[13], b[11], b[9], 0.0).as_ref());
+    let u_poly = &u_inner + &lin(b[7], b[5], b[3], b[1]);
+    let u = dense::mul(a.as_ref(), u_poly.as_ref());
+    // V = A6 (b12 A6 + b10 A4 + b8 A2) + b6 A6 + b4 A4 + b2 A2 + b0 I
+    let v_inner = dense::mul(a6.as_ref(), lin(b[12], b[10], b[8], 0.0).as_ref());
+    let v = &v_inner + &lin(b[6], b[4], b[2], b[0]);
+    let p = &v + &u;
+    let q = &v - &u;
+    let lu = Lu::new(q.as_ref()).map_err(|_| DiscretizeError::Singular)?;
+    let mut r = lu.solve(p.as_ref());
+    for _ in 0..s {
+        r = dense::mul(r.as_ref(), r.as_ref());
+    }
+    Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dense::from_rows;
+
+    #[test]
+    fn scalar_system_closed_form() {
+        // x' = a x + b u: A_d = e^{aT}, B_d = (e^{aT} - 1) b / a.
+        for (a, b, rate) in [(-2.0, 3.0, 10.0), (0.7, -1.5, 1.0), (-50.0, 2.0, 3.0)] {
+            let (ad, bd) = zoh(
+                from_rows(&[&[a]]).as_ref(),
+                from_rows(&[&[b]]).as_ref(),
+                rate,
+            )
+            .unwrap();
+            let t = 1.0 / rate;
+            let ead = f64::exp(a * t);
+            assert!((ad[(0, 0)] - ead).abs() <= 1e-15 * ead.max(1.0));
+            let ebd = (ead - 1.0) * b / a;
+            assert!(
+                (bd[(0, 0)] - ebd).abs() <= 2e-15 * ebd.abs(),
+                "{} vs {ebd}",
+                bd[(0, 0)]
+            );
+        }
+    }
+
+    #[test]
+    fn double_integrator_closed_form() {
+        // x'' = u: A_d = [[1, T], [0, 1]], B_d = [T^2/2, T].
+        let a = from_rows(&[&[0.0, 1.0], &[0.0, 0.0]]);
+        let b = from_rows(&[&[0.0], &[1.0]]);
+        for rate in [1000.0, 50.0, 0.1] {
+            let t = 1.0 / rate;
+            let (ad, bd) = zoh(a.as_ref(), b.as_ref(), rate).unwrap();
+            let want_a = from_rows(&[&[1.0, t], &[0.0, 1.0]]);
+            let want_b = from_rows(&[&[t * t / 2.0], &[t]]);
+            assert!(dense::fro((&ad - &want_a).as_ref()) <= 1e-15 * (1.0 + t));
+            assert!(dense::fro((&bd - &want_b).as_ref()) <= 1e-15 * (t + t * t));
+        }
+    }
+
+    #[test]
+    fn expm_of_rotation_generator_needs_scaling() {
+        // exp([[0, w], [-w, 0]]) = [[cos w, sin w], [-sin w, cos w]]; |M|_1 = w = 40
+        // forces several squarings.
+        let w = 40.0;
+        let e = expm(from_rows(&[&[0.0, w], &[-w, 0.0]]).as_ref()).unwrap();
+        let want = from_rows(&[&[w.cos(), w.sin()], &[-w.sin(), w.cos()]]);
+        assert!(dense::fro((&e - &want).as_ref()) < 1e-12);
+    }
+
+    #[test]
+    fn bad_rate_is_rejected() {
+        let a = from_rows(&[&[0.0]]);
+        assert_eq!(
+            zoh(a.as_ref(), a.as_ref(), 0.0).unwrap_err(),
+            DiscretizeError::BadRate(0.0)
+        );
+        assert!(zoh(a.as_ref(), a.as_ref(), f64::NAN).is_err());
+    }
+}

@@ -1,0 +1,115 @@
+//! Continuous-time models `x' = f(x, u; params)` with named states and inputs,
+//! and their exact Jacobians.
+
+mod dual;
+mod linear;
+mod robofly;
+
+pub use dual::{Dual, Real};
+pub use linear::{Linear, LinearError};
+pub use robofly::{Drag, Robofly, RoboflyParams};
+
+use faer::Mat;
+
+/// A continuous-time model. `eval` is generic over the scalar so that the same
+/// code gives values (`f64`) and exact derivatives ([`Dual`]).
+pub trait Dynamics {
+    /// State names, in vector order.
+    fn state_names(&self) -> &[String];
+    /// Input names, in vector order.
+    fn input_names(&self) -> &[String];
+    /// Units of each state (for reports), in vector order.
+    fn state_units(&self) -> &[String];
+    /// Units of each input (for reports), in vector order.
+    fn input_units(&self) -> &[String];
+    /// Writes `f(x, u)` into `xdot`. Slices have the lengths of the names.
+    fn eval<T: Real>(&self, x: &[T], u: &[T], xdot: &mut [T]);
+
+    /// Number of states.
+    fn nx(&self) -> usize {
+        self.state_names().len()
+    }
+    /// Number of inputs.
+    fn nu(&self) -> usize {
+        self.input_names().len()
+    }
+}
+
+/// `f(x, u)` in `f64`.
+pub fn derivative<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64]) -> Vec<f64> {
+    let mut xdot = vec![0.0; model.nx()];
+    model.eval(x, u, &mut xdot);
+    xdot
+}
+
+/// Exact Jacobians `A = df/dx` (nx x nx) and `B = df/du` (nx x nu) at `(x, u)`,
+/// one forward-mode dual pass per column.
+pub fn jacobians<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64]) -> (Mat<f64>, Mat<f64>) {
+    let (n, m) = (model.nx(), model.nu());
+    let mut a = Mat::<f64>::zeros(n, n);
+    let mut b = Mat::<f64>::zeros(n, m);
+    let mut out = vec![Dual::cst(0.0); n];
+    for j in 0..n + m {
+        let xd: Vec<Dual> = x
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| Dual::new(v, if i == j { 1.0 } else { 0.0 }))
+            .collect();
+        let ud: Vec<Dual> = u
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| Dual::new(v, if n + i == j { 1.0 } else { 0.0 }))
+            .collect();
+        model.eval(&xd, &ud, &mut out);
+        for (i, o) in out.iter().enumerate() {
+            if j < n {
+                a[(i, j)] = o.eps;
+            } else {
+                b[(i, j - n)] = o.eps;
+            }
+        }
+    }
+    (a, b)
+}
+
+/// The built-in models.
+#[derive(Debug, Clone)]
+pub enum Model {
+    /// The UW RoboFly (MODEL.md), on the paper's 10-state controller vector.
+    Robofly(Robofly),
+    /// `x' = A x + B u` with user matrices.
+    Linear(Linear),
+}
+
+impl Dynamics for Model {
+    fn state_names(&self) -> &[String] {
+        match self {
+            Model::Robofly(m) => m.state_names(),
+            Model::Linear(m) => m.state_names(),
+        }
+    }
+    fn input_names(&self) -> &[String] {
+        match self {
+            Model::Robofly(m) => m.input_names(),
+            Model::Linear(m) => m.input_names(),
+        }
+    }
+    fn state_units(&self) -> &[String] {
+        match self {
+            Model::Robofly(m) => m.state_units(),
+            Model::Linear(m) => m.state_units(),
+        }
+    }
+    fn input_units(&self) -> &[String] {
+        match self {
+            Model::Robofly(m) => m.input_units(),
+            Model::Linear(m) => m.input_units(),
+        }
+    }
+    fn eval<T: Real>(&self, x: &[T], u: &[T], xdot: &mut [T]) {
+        match self {
+            Model::Robofly(m) => m.eval(x, u, xdot),
+            Model::Linear(m) => m.eval(x, u, xdot),
+        }
+    }
+}

@@ -1,0 +1,306 @@
+//! Operating points: solve `f_targets(x, u) = 0` for designated free variables.
+//!
+//! The scheduling variables (e.g. forward speed `u` and pitch `theta`) and
+//! every other non-free variable are held at given values; the free variables
+//! (states and/or inputs) are found by Levenberg-Marquardt on the designated
+//! derivative components, with exact Jacobians from the model's dual-number
+//! evaluation. With as many free variables as targets and a non-singular
+//! Jacobian this is damped Newton (quadratic convergence); with more free
+//! variables than targets it returns the solution closest to the start in the
+//! Marquardt-scaled norm. Derivatives that are not targets are reported, not
+//! hidden: a tilt held without drag leaves a steady acceleration `u' = g sin
+//! theta` that no input can cancel, and the caller should see it.
+
+use crate::dense::{self, Lu};
+use crate::model::{derivative, jacobians, Dynamics};
+use faer::Mat;
+use std::collections::BTreeMap;
+
+/// What to trim: fixed values, free variables and the derivatives that must
+/// vanish. Names are the model's state and input names.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TrimSpec {
+    /// Values of states and inputs. Variables not listed are 0; for a free
+    /// variable the value is the initial guess.
+    pub values: BTreeMap<String, f64>,
+    /// Variables solved for.
+    pub free: Vec<String>,
+    /// States whose derivative must vanish.
+    pub targets: Vec<String>,
+    /// Convergence tolerance on `max |f_target|`, in the targets' units per second.
+    pub tolerance: f64,
+    /// Iteration limit.
+    pub max_iterations: usize,
+}
+
+impl TrimSpec {
+    /// A spec with the default tolerance (1e-9) and iteration limit (100).
+    pub fn new(values: BTreeMap<String, f64>, free: &[&str], targets: &[&str]) -> Self {
+        Self {
+            values,
+            free: free.iter().map(|s| s.to_string()).collect(),
+            targets: targets.iter().map(|s| s.to_string()).collect(),
+            tolerance: 1e-9,
+            max_iterations: 100,
+        }
+    }
+}
+
+/// A converged operating point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrimPoint {
+    /// Trim state.
+    pub x: Vec<f64>,
+    /// Trim input.
+    pub u: Vec<f64>,
+    /// `f(x, u)` at the trim.
+    pub xdot: Vec<f64>,
+    /// Values of the free variables, in [`TrimSpec::free`] order (warm start
+    /// for a neighbouring point).
+    pub free_values: Vec<f64>,
+    /// `max |f_target|` at the solution.
+    pub target_residual: f64,
+    /// Non-target derivative components that do not vanish (`|value| >
+    /// tolerance`), by state name: steady accelerations or drifts.
+    pub remaining: Vec<(String, f64)>,
+    /// Levenberg-Marquardt iterations used.
+    pub iterations: usize,
+}
+
+/// Why a trim failed. Each variant names the operating point.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrimError {
+    /// A name in the spec is not a state or input of the model.
+    #[error("trim at {point}: unknown {role} '{name}' (model variables: {known})")]
+    UnknownName {
+        /// Operating point label.
+        point: String,
+        /// `variable` or `target state`.
+        role: &'static str,
+        /// The name.
+        name: String,
+        /// Valid names.
+        known: String,
+    },
+    /// Nothing to solve or a variable listed twice.
+    #[error("trim at {point}: {reason}")]
+    BadSpec {
+        /// Operating point label.
+        point: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A fixed value or a model evaluation is NaN or infinite.
+    #[error("trim at {point}: the model is not finite at the start (derivative of '{state}')")]
+    NonFinite {
+        /// Operating point label.
+        point: String,
+        /// The first non-finite derivative component.
+        state: String,
+    },
+    /// Levenberg-Marquardt did not reach the tolerance.
+    #[error("trim at {point}: no convergence after {iterations} iterations solving for [{free}]; final residual max|f| = {residual:.3e} over [{targets}] (tolerance {tolerance:.1e})")]
+    NoConvergence {
+        /// Operating point label.
+        point: String,
+        /// Free variables.
+        free: String,
+        /// Target derivatives.
+        targets: String,
+        /// Final `max |f_target|`.
+        residual: f64,
+        /// Tolerance asked for.
+        tolerance: f64,
+        /// Iterations used.
+        iterations: usize,
+    },
+}
+
+#[derive(Clone, Copy)]
+enum Var {
+    State(usize),
+    Input(usize),
+}
+
+fn index_of(names: &[String], name: &str) -> Option<usize> {
+    names.iter().position(|n| n == name)
+}
+
+/// Solves the trim problem. `point` labels the operating point in errors
+/// (e.g. `u=0.25, theta=0.1`). `warm` overrides the initial guesses of the
+/// free variables (same order as `spec.free`).
+pub fn trim<M: Dynamics + ?Sized>(
+    model: &M,
+    spec: &TrimSpec,
+    point: &str,
+    warm: Option<&[f64]>,
+) -> Result<TrimPoint, TrimError> {
+    let (n, m) = (model.nx(), model.nu());
+    let states = model.state_names();
+    let inputs = model.input_names();
+    let known = || {
+        states
+            .iter()
+            .chain(inputs.iter())
+            .cloned()
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let lookup = |name: &str, role: &'static str| -> Result<Var, TrimError> {
+        if let Some(i) = index_of(states, name) {
+            Ok(Var::State(i))
+        } else if let Some(i) = index_of(inputs, name) {
+            Ok(Var::Input(i))
+        } else {
+            Err(TrimError::UnknownName {
+                point: point.to_string(),
+                role,
+                name: name.to_string(),
+                known: known(),
+            })
+        }
+    };
+
+    let mut x = vec![0.0; n];
+    let mut u = vec![0.0; m];
+    for (name, &v) in &spec.values {
+        match lookup(name, "variable")? {
+            Var::State(i) => x[i] = v,
+            Var::Input(i) => u[i] = v,
+        }
+    }
+    let free: Vec<Var> = spec
+        .free
+        .iter()
+        .map(|s| lookup(s, "variable"))
+        .collect::<Result<_, _>>()?;
+    let targets: Vec<usize> = spec
+        .targets
+        .iter()
+        .map(|s| {
+            index_of(states, s).ok_or_else(|| TrimError::UnknownName {
+                point: point.to_string(),
+                role: "target state",
+                name: s.clone(),
+                known: states.join(", "),
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let mut seen = std::collections::BTreeSet::new();
+    for s in spec.free.iter() {
+        if !seen.insert(s) {
+            return Err(TrimError::BadSpec {
+                point: point.to_string(),
+                reason: format!("free variable '{s}' is listed twice"),
+            });
+        }
+    }
+    if free.is_empty() != targets.is_empty() {
+        return Err(TrimError::BadSpec {
+            point: point.to_string(),
+            reason: "free variables and target derivatives must both be given or both be empty"
+                .to_string(),
+        });
+    }
+    if let Some(w) = warm {
+        for (var, &v) in free.iter().zip(w) {
+            match *var {
+                Var::State(i) => x[i] = v,
+                Var::Input(i) => u[i] = v,
+            }
+        }
+    }
+
+    let residual = |x: &[f64], u: &[f64]| -> (Vec<f64>, Vec<f64>) {
+        let f = derivative(model, x, u);
+        (targets.iter().map(|&i| f[i]).collect(), f)
+    };
+    let sq = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
+    let inf = |r: &[f64]| r.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+
+    let (mut r, mut f) = residual(&x, &u);
+    if let Some(i) = f.iter().position(|v| !v.is_finite()) {
+        return Err(TrimError::NonFinite {
+            point: point.to_string(),
+            state: states[i].clone(),
+        });
+    }
+    let mut lambda = 1e-6;
+    let mut iterations = 0;
+    let nf = free.len();
+    while inf(&r) > spec.tolerance {
+        if iterations >= spec.max_iterations {
+            break;
+        }
+        iterations += 1;
+        let (a, b) = jacobians(model, &x, &u);
+        let j = Mat::from_fn(targets.len(), nf, |ri, cj| match free[cj] {
+            Var::State(k) => a[(targets[ri], k)],
+            Var::Input(k) => b[(targets[ri], k)],
+        });
+        let jtj = dense::mul_tn(j.as_ref(), j.as_ref());
+        let rv = Mat::from_fn(r.len(), 1, |i, _| r[i]);
+        let jtr = dense::mul_tn(j.as_ref(), rv.as_ref());
+        let diag: Vec<f64> = (0..nf).map(|i| jtj[(i, i)].max(1e-300)).collect();
+        let mut improved = false;
+        for _ in 0..30 {
+            let lhs = Mat::from_fn(nf, nf, |i, k| {
+                jtj[(i, k)] + if i == k { lambda * diag[i] } else { 0.0 }
+            });
+            let Ok(lu) = Lu::new(lhs.as_ref()) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let step = lu.solve(jtr.as_ref());
+            let (mut xt, mut ut) = (x.clone(), u.clone());
+            for (k, var) in free.iter().enumerate() {
+                match *var {
+                    Var::State(i) => xt[i] -= step[(k, 0)],
+                    Var::Input(i) => ut[i] -= step[(k, 0)],
+                }
+            }
+            let (rt, ft) = residual(&xt, &ut);
+            if ft.iter().all(|v| v.is_finite()) && sq(&rt) < sq(&r) {
+                (x, u, r, f) = (xt, ut, rt, ft);
+                lambda = (lambda / 3.0).max(1e-12);
+                improved = true;
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    let target_residual = inf(&r);
+    if target_residual.is_nan() || target_residual > spec.tolerance {
+        return Err(TrimError::NoConvergence {
+            point: point.to_string(),
+            free: spec.free.join(", "),
+            targets: spec.targets.join(", "),
+            residual: target_residual,
+            tolerance: spec.tolerance,
+            iterations,
+        });
+    }
+    let remaining = (0..n)
+        .filter(|i| !targets.contains(i) && f[*i].abs() > spec.tolerance)
+        .map(|i| (states[i].clone(), f[i]))
+        .collect();
+    let free_values = free
+        .iter()
+        .map(|v| match *v {
+            Var::State(i) => x[i],
+            Var::Input(i) => u[i],
+        })
+        .collect();
+    Ok(TrimPoint {
+        x,
+        u,
+        xdot: f,
+        free_values,
+        target_residual,
+        remaining,
+        iterations,
+    })
+}
