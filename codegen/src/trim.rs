@@ -228,7 +228,17 @@ pub fn trim<M: Dynamics + ?Sized>(
     let mut lambda = 1e-6;
     let mut iterations = 0;
     let nf = free.len();
-    while inf(&r) > spec.tolerance {
+    // Once within tolerance, up to two more steps polish the point to
+    // rounding level (a Newton step from there costs nothing and the trim
+    // feeds every later stage).
+    let mut polish = 0;
+    loop {
+        if inf(&r) <= spec.tolerance {
+            if polish == 2 || inf(&r) == 0.0 {
+                break;
+            }
+            polish += 1;
+        }
         if iterations >= spec.max_iterations {
             break;
         }

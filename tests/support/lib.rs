@@ -1,43 +1,10 @@
-//! Helpers shared by the end-to-end tests in `tests/`.
+//! Helpers shared by the end-to-end tests in `tests/` and the examples.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+use faer::MatRef;
 
-/// Path of the `gainsched` binary built by cargo for this test run.
-pub fn gainsched_bin() -> PathBuf {
-    let mut p = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    p.push("target");
-    p.push(if cfg!(debug_assertions) {
-        "debug"
-    } else {
-        "release"
-    });
-    p.push("gainsched");
-    p
-}
-
-/// Runs `gainsched` with `args` (building it first if needed).
-pub fn run(args: &[&str]) -> Output {
-    let status = Command::new(env!("CARGO"))
-        .args([
-            "build",
-            "-q",
-            "-p",
-            "gainsched-codegen",
-            "--bin",
-            "gainsched",
-        ])
-        .args(if cfg!(debug_assertions) {
-            &[][..]
-        } else {
-            &["--release"][..]
-        })
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .expect("cargo build");
-    assert!(status.success(), "building gainsched failed");
-    Command::new(gainsched_bin())
-        .args(args)
-        .output()
-        .expect("run gainsched")
+/// Copies an `M x N` matrix into a row-major `f32` array, the layout the
+/// runtime's control law reads.
+pub fn to_f32_rows<const M: usize, const N: usize>(m: MatRef<'_, f64>) -> [[f32; N]; M] {
+    assert_eq!((m.nrows(), m.ncols()), (M, N), "matrix shape");
+    core::array::from_fn(|i| core::array::from_fn(|j| m[(i, j)] as f32))
 }

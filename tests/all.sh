@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# The project's test command (README "Test"), run by CI as is. It installs
+# what the tests need (the thumbv7em target, a Python venv with pinned
+# SciPy), then runs every check: format, lints, docs, the no_std build,
+# all Rust tests, and the SciPy cross-check.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n== %s\n' "$*"; }
+
+step "toolchain: rustfmt, clippy, thumbv7em-none-eabihf"
+rustup component add rustfmt clippy
+rustup target add thumbv7em-none-eabihf
+
+step "cargo fmt --check"
+cargo fmt --all -- --check
+
+step "cargo clippy --all-targets -D warnings"
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "cargo doc (warnings are errors)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
+
+step "gainsched-runtime for thumbv7em-none-eabihf (no_std)"
+cargo build -p gainsched-runtime --target thumbv7em-none-eabihf --release
+
+step "cargo test"
+cargo test --workspace
+
+step "SciPy cross-check"
+cargo build --release -p gainsched-codegen --bin gainsched
+bash tests/python/venv.sh
+target/py-venv/bin/python tests/python/check_scipy.py --bin target/release/gainsched
