@@ -30,16 +30,12 @@ fn runtime_law_matches_host_law_in_single_precision() {
         let xf: [f32; 10] = core::array::from_fn(|i| x[i] as f32);
         let mut u = [0.0f32; 3];
         assert!(lqr_law(&k, &u_trim, &xf, &x_ref, &mut u));
-        for i in 0..3 {
-            let host: f64 = d.trim.u[i]
-                - (0..10)
-                    .map(|j| d.solution.k[(i, j)] * x[j])
-                    .sum::<f64>();
+        for (i, ui) in u.iter().enumerate() {
+            let host: f64 = d.trim.u[i] - (0..10).map(|j| d.solution.k[(i, j)] * x[j]).sum::<f64>();
             // f32 carries ~7 digits of the ~130 V amplitude
             assert!(
-                (f64::from(u[i]) - host).abs() <= 1e-5 * host.abs().max(1.0),
-                "input {i}: runtime {} vs host {host}",
-                u[i]
+                (f64::from(*ui) - host).abs() <= 1e-5 * host.abs().max(1.0),
+                "input {i}: runtime {ui} vs host {host}"
             );
         }
     }

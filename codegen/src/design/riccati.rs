@@ -31,7 +31,7 @@
 //! Doubling can lose a few digits when the closed loop has poles very close
 //! to the boundary, so the result is finished by up to three Newton steps
 //! (Kleinman for CARE, Hewer for DARE; each a Lyapunov/Stein solve, see
-//! [`super::refine`]) whenever the relative residual is above `1e-13`, each
+//! [`super::lyapunov`], [`super::stein`]) whenever the relative residual is above `1e-13`, each
 //! kept only if it lowers the residual. The problem is checked before solving
 //! (shapes, finiteness, symmetry, `R > 0`, `Q - S R^-1 S' >= 0`, PBH tests
 //! for stabilizability and boundary detectability) and the solution after it
@@ -397,10 +397,10 @@ fn doubling(
     mut a: Mat<f64>,
     mut g: Mat<f64>,
     mut h: Mat<f64>,
+    max_steps: usize,
 ) -> Result<(Mat<f64>, usize), RiccatiError> {
-    const MAX_STEPS: usize = 80;
     let mut change = f64::INFINITY;
-    for k in 1..=MAX_STEPS {
+    for k in 1..=max_steps {
         let w = dense::add_diag(dense::mul(g.as_ref(), h.as_ref()).as_ref(), 1.0);
         let lu = Lu::new(w.as_ref()).map_err(|e| RiccatiError::Breakdown {
             what: "I + G H in the doubling step",
@@ -428,7 +428,7 @@ fn doubling(
         }
     }
     Err(RiccatiError::NoConvergence {
-        iterations: MAX_STEPS,
+        iterations: max_steps,
         change,
     })
 }
@@ -551,15 +551,40 @@ fn assess(
     }
 }
 
+/// Solver limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveOptions {
+    /// Doubling steps before [`RiccatiError::NoConvergence`]. Each step squares
+    /// the contraction factor, so 80 covers closed-loop contraction factors
+    /// within `1e-20` of 1 in exact arithmetic; the default needs no tuning.
+    pub max_doubling_steps: usize,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        Self {
+            max_doubling_steps: 80,
+        }
+    }
+}
+
 /// Solves a CARE or DARE, certifies the result, and returns `P`, `K` and the
 /// closed-loop spectrum.
 pub fn solve(pr: &RiccatiProblem<'_>) -> Result<RiccatiSolution, RiccatiError> {
+    solve_with(pr, &SolveOptions::default())
+}
+
+/// [`solve`] with explicit limits.
+pub fn solve_with(
+    pr: &RiccatiProblem<'_>,
+    options: &SolveOptions,
+) -> Result<RiccatiSolution, RiccatiError> {
     let red = validate(pr)?;
     let (a0, g0, h0) = match pr.domain {
         TimeDomain::Discrete => (red.at.clone(), red.g.clone(), red.h.clone()),
         TimeDomain::Continuous => cayley(&red)?,
     };
-    let (mut p, iterations) = doubling(a0, g0, h0)?;
+    let (mut p, iterations) = doubling(a0, g0, h0, options.max_doubling_steps)?;
     let (mut res, mut rel, mut k) = assess(pr, p.as_ref())?;
     let mut refinements = 0;
     for _ in 0..3 {
