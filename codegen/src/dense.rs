@@ -14,22 +14,47 @@
 
 use faer::{Mat, MatRef};
 
-/// `A * B`.
+/// An owned, contiguous column-major copy (views may be transposed/strided).
+fn owned(m: MatRef<'_, f64>) -> Mat<f64> {
+    m.to_owned()
+}
+
+/// `A * B`: for each column `j` of `C`, `c_j += a_k * b_kj` over `k` in
+/// increasing order. Four `k` are taken per pass over `c_j` (one load and
+/// store of `c_ij` per four products) without changing the order of the
+/// additions, so the result is the same as the plain loop, bit for bit.
 pub fn mul(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     assert_eq!(a.ncols(), b.nrows(), "mul: inner dimensions");
+    let a = owned(a);
     let (n, p, m) = (a.nrows(), a.ncols(), b.ncols());
     let mut c = Mat::<f64>::zeros(n, m);
     for j in 0..m {
         let cj = c.col_as_slice_mut(j);
-        for k in 0..p {
-            let bkj = b[(k, j)];
-            if bkj == 0.0 {
-                continue;
+        let mut k = 0;
+        while k + 4 <= p {
+            let (b0, b1, b2, b3) = (b[(k, j)], b[(k + 1, j)], b[(k + 2, j)], b[(k + 3, j)]);
+            let (a0, a1, a2, a3) = (
+                &a.col_as_slice(k)[..n],
+                &a.col_as_slice(k + 1)[..n],
+                &a.col_as_slice(k + 2)[..n],
+                &a.col_as_slice(k + 3)[..n],
+            );
+            for i in 0..n {
+                let mut t = cj[i];
+                t += a0[i] * b0;
+                t += a1[i] * b1;
+                t += a2[i] * b2;
+                t += a3[i] * b3;
+                cj[i] = t;
             }
-            let ak = a.col(k);
-            for (i, ci) in cj.iter_mut().enumerate().take(n) {
-                *ci += ak[i] * bkj;
+            k += 4;
+        }
+        while k < p {
+            let bk = b[(k, j)];
+            for (ci, aik) in cj.iter_mut().zip(a.col_as_slice(k)) {
+                *ci += aik * bk;
             }
+            k += 1;
         }
     }
     c
@@ -38,15 +63,7 @@ pub fn mul(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
 /// `A^T * B`.
 pub fn mul_tn(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     assert_eq!(a.nrows(), b.nrows(), "mul_tn: inner dimensions");
-    let (n, m) = (a.ncols(), b.ncols());
-    let p = a.nrows();
-    Mat::from_fn(n, m, |i, j| {
-        let mut s = 0.0;
-        for k in 0..p {
-            s += a[(k, i)] * b[(k, j)];
-        }
-        s
-    })
+    mul(a.transpose(), b)
 }
 
 /// `A * B^T`.
@@ -54,9 +71,28 @@ pub fn mul_nt(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     mul(a, b.transpose())
 }
 
+/// Applies `f` to every entry of an owned copy.
+fn map(m: MatRef<'_, f64>, f: impl Fn(f64) -> f64) -> Mat<f64> {
+    let mut c = owned(m);
+    for j in 0..c.ncols() {
+        for v in c.col_as_slice_mut(j) {
+            *v = f(*v);
+        }
+    }
+    c
+}
+
 /// `(M + M^T) / 2`, restoring the symmetry that rounding erodes.
 pub fn symmetrize(m: MatRef<'_, f64>) -> Mat<f64> {
-    Mat::from_fn(m.nrows(), m.ncols(), |i, j| 0.5 * (m[(i, j)] + m[(j, i)]))
+    let mut c = owned(m);
+    for j in 0..c.ncols() {
+        for i in 0..j {
+            let v = 0.5 * (c[(i, j)] + c[(j, i)]);
+            c[(i, j)] = v;
+            c[(j, i)] = v;
+        }
+    }
+    c
 }
 
 /// Frobenius norm, accumulated in a fixed order.
@@ -79,19 +115,28 @@ pub fn norm1(m: MatRef<'_, f64>) -> f64 {
 
 /// `M` scaled by `s`.
 pub fn scale(m: MatRef<'_, f64>, s: f64) -> Mat<f64> {
-    Mat::from_fn(m.nrows(), m.ncols(), |i, j| s * m[(i, j)])
+    map(m, |v| s * v)
 }
 
 /// `A + s * B`.
 pub fn axpy(a: MatRef<'_, f64>, s: f64, b: MatRef<'_, f64>) -> Mat<f64> {
-    Mat::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)] + s * b[(i, j)])
+    let mut c = owned(a);
+    let b = owned(b);
+    for j in 0..c.ncols() {
+        for (ci, bi) in c.col_as_slice_mut(j).iter_mut().zip(b.col_as_slice(j)) {
+            *ci += s * bi;
+        }
+    }
+    c
 }
 
 /// `A + c I` for square `A`.
 pub fn add_diag(a: MatRef<'_, f64>, c: f64) -> Mat<f64> {
-    Mat::from_fn(a.nrows(), a.ncols(), |i, j| {
-        a[(i, j)] + if i == j { c } else { 0.0 }
-    })
+    let mut m = owned(a);
+    for i in 0..m.nrows().min(m.ncols()) {
+        m[(i, i)] += c;
+    }
+    m
 }
 
 /// True when every entry is finite.
@@ -114,10 +159,12 @@ pub struct Singular {
     pub pivot_ratio: f64,
 }
 
-/// LU factorization with partial pivoting, `P A = L U`, stored in place.
+/// LU factorization with partial pivoting, `P A = L U`, stored column-major
+/// in one buffer so the elimination runs down contiguous columns.
 #[derive(Debug, Clone)]
 pub struct Lu {
-    lu: Mat<f64>,
+    n: usize,
+    lu: Vec<f64>,
     perm: Vec<usize>,
     /// Smallest pivot magnitude over largest: a cheap conditioning warning.
     pub pivot_ratio: f64,
@@ -128,16 +175,21 @@ impl Lu {
     pub fn new(a: MatRef<'_, f64>) -> Result<Self, Singular> {
         assert_eq!(a.nrows(), a.ncols(), "Lu::new: square matrix");
         let n = a.nrows();
-        let mut lu = a.to_owned();
+        let mut lu = vec![0.0; n * n];
+        for j in 0..n {
+            for i in 0..n {
+                lu[j * n + i] = a[(i, j)];
+            }
+        }
         let mut perm: Vec<usize> = (0..n).collect();
         let (mut pmin, mut pmax) = (f64::INFINITY, 0.0f64);
         for k in 0..n {
+            let colk = &lu[k * n..(k + 1) * n];
             let mut p = k;
-            let mut best = lu[(k, k)].abs();
-            for i in k + 1..n {
-                let v = lu[(i, k)].abs();
-                if v > best {
-                    best = v;
+            let mut best = colk[k].abs();
+            for (i, v) in colk.iter().enumerate().skip(k + 1) {
+                if v.abs() > best {
+                    best = v.abs();
                     p = i;
                 }
             }
@@ -149,23 +201,22 @@ impl Lu {
             if p != k {
                 perm.swap(p, k);
                 for j in 0..n {
-                    let t = lu[(k, j)];
-                    lu[(k, j)] = lu[(p, j)];
-                    lu[(p, j)] = t;
+                    lu.swap(j * n + k, j * n + p);
                 }
             }
-            let pivot = lu[(k, k)];
-            for i in k + 1..n {
-                lu[(i, k)] /= pivot;
+            let pivot = lu[k * n + k];
+            for v in &mut lu[k * n + k + 1..(k + 1) * n] {
+                *v /= pivot;
             }
-            for j in k + 1..n {
-                let ukj = lu[(k, j)];
+            let (left, right) = lu.split_at_mut((k + 1) * n);
+            let lk = &left[k * n + k + 1..(k + 1) * n];
+            for colj in right.chunks_exact_mut(n) {
+                let ukj = colj[k];
                 if ukj == 0.0 {
                     continue;
                 }
-                for i in k + 1..n {
-                    let lik = lu[(i, k)];
-                    lu[(i, j)] -= lik * ukj;
+                for (x, l) in colj[k + 1..].iter_mut().zip(lk) {
+                    *x -= l * ukj;
                 }
             }
         }
@@ -174,67 +225,150 @@ impl Lu {
             return Err(Singular { pivot_ratio });
         }
         Ok(Self {
+            n,
             lu,
             perm,
             pivot_ratio,
         })
     }
 
+    fn col(&self, k: usize) -> &[f64] {
+        &self.lu[k * self.n..(k + 1) * self.n]
+    }
+
     /// Solves `A X = B`.
+    ///
+    /// Forward and back substitution take the columns of `L` and `U` four
+    /// at a time: each element still receives its updates one by one in
+    /// increasing (forward) or decreasing (back) column order, so the result
+    /// equals the textbook loop bit for bit, with a quarter of the loop
+    /// overhead that dominates at these sizes.
     pub fn solve(&self, b: MatRef<'_, f64>) -> Mat<f64> {
-        let n = self.lu.nrows();
-        let mut x = Mat::from_fn(n, b.ncols(), |i, j| b[(self.perm[i], j)]);
-        for j in 0..x.ncols() {
+        let n = self.n;
+        let mut x = Mat::<f64>::zeros(n, b.ncols());
+        for j in 0..b.ncols() {
             let xj = x.col_as_slice_mut(j);
-            for k in 0..n {
-                let v = xj[k];
-                if v != 0.0 {
-                    for (i, xi) in xj.iter_mut().enumerate().skip(k + 1) {
-                        *xi -= self.lu[(i, k)] * v;
-                    }
-                }
+            for (i, xi) in xj.iter_mut().enumerate() {
+                *xi = b[(self.perm[i], j)];
             }
-            for k in (0..n).rev() {
-                xj[k] /= self.lu[(k, k)];
-                let v = xj[k];
-                if v != 0.0 {
-                    for (i, xi) in xj.iter_mut().enumerate().take(k) {
-                        *xi -= self.lu[(i, k)] * v;
-                    }
-                }
-            }
+            self.forward(xj);
+            self.backward(xj);
         }
         x
     }
 
+    /// `x <- L^-1 x` (unit lower triangular).
+    fn forward(&self, x: &mut [f64]) {
+        let n = self.n;
+        let mut k = 0;
+        while k + 4 <= n {
+            let (c0, c1, c2, c3) = (
+                self.col(k),
+                self.col(k + 1),
+                self.col(k + 2),
+                self.col(k + 3),
+            );
+            // the 4x4 diagonal block, in order
+            x[k + 1] -= c0[k + 1] * x[k];
+            x[k + 2] -= c0[k + 2] * x[k];
+            x[k + 3] -= c0[k + 3] * x[k];
+            x[k + 2] -= c1[k + 2] * x[k + 1];
+            x[k + 3] -= c1[k + 3] * x[k + 1];
+            x[k + 3] -= c2[k + 3] * x[k + 2];
+            let (v0, v1, v2, v3) = (x[k], x[k + 1], x[k + 2], x[k + 3]);
+            for i in k + 4..n {
+                let mut t = x[i];
+                t -= c0[i] * v0;
+                t -= c1[i] * v1;
+                t -= c2[i] * v2;
+                t -= c3[i] * v3;
+                x[i] = t;
+            }
+            k += 4;
+        }
+        while k < n {
+            let v = x[k];
+            for (xi, l) in x[k + 1..].iter_mut().zip(&self.col(k)[k + 1..]) {
+                *xi -= l * v;
+            }
+            k += 1;
+        }
+    }
+
+    /// `x <- U^-1 x`.
+    fn backward(&self, x: &mut [f64]) {
+        let n = self.n;
+        let mut k = n;
+        while k >= 4 {
+            // columns k-1, k-2, k-3, k-4, in that order
+            let (c0, c1, c2, c3) = (
+                self.col(k - 1),
+                self.col(k - 2),
+                self.col(k - 3),
+                self.col(k - 4),
+            );
+            x[k - 1] /= c0[k - 1];
+            let v0 = x[k - 1];
+            x[k - 2] -= c0[k - 2] * v0;
+            x[k - 3] -= c0[k - 3] * v0;
+            x[k - 4] -= c0[k - 4] * v0;
+            x[k - 2] /= c1[k - 2];
+            let v1 = x[k - 2];
+            x[k - 3] -= c1[k - 3] * v1;
+            x[k - 4] -= c1[k - 4] * v1;
+            x[k - 3] /= c2[k - 3];
+            let v2 = x[k - 3];
+            x[k - 4] -= c2[k - 4] * v2;
+            x[k - 4] /= c3[k - 4];
+            let v3 = x[k - 4];
+            for i in 0..k - 4 {
+                let mut t = x[i];
+                t -= c0[i] * v0;
+                t -= c1[i] * v1;
+                t -= c2[i] * v2;
+                t -= c3[i] * v3;
+                x[i] = t;
+            }
+            k -= 4;
+        }
+        while k > 0 {
+            k -= 1;
+            x[k] /= self.col(k)[k];
+            let v = x[k];
+            for (xi, u) in x[..k].iter_mut().zip(&self.col(k)[..k]) {
+                *xi -= u * v;
+            }
+        }
+    }
+
     /// Solves `A^T X = B`.
     pub fn solve_transpose(&self, b: MatRef<'_, f64>) -> Mat<f64> {
-        let n = self.lu.nrows();
+        let n = self.n;
         let mut y = b.to_owned();
-        for j in 0..y.ncols() {
+        let mut x = Mat::<f64>::zeros(n, b.ncols());
+        for j in 0..b.ncols() {
             let yj = y.col_as_slice_mut(j);
             // U^T z = b
             for k in 0..n {
+                let ck = self.col(k);
                 let mut s = yj[k];
-                for (i, yi) in yj.iter().enumerate().take(k) {
-                    s -= self.lu[(i, k)] * yi;
+                for (u, z) in ck[..k].iter().zip(&yj[..k]) {
+                    s -= u * z;
                 }
-                yj[k] = s / self.lu[(k, k)];
+                yj[k] = s / ck[k];
             }
             // L^T w = z
             for k in (0..n).rev() {
+                let ck = self.col(k);
                 let mut s = yj[k];
-                for (i, yi) in yj.iter().enumerate().skip(k + 1) {
-                    s -= self.lu[(i, k)] * yi;
+                for (l, w) in ck[k + 1..].iter().zip(&yj[k + 1..]) {
+                    s -= l * w;
                 }
                 yj[k] = s;
             }
-        }
-        // undo the row permutation: x[perm[i]] = w[i]
-        let mut x = Mat::<f64>::zeros(n, b.ncols());
-        for j in 0..b.ncols() {
+            // undo the row permutation: x[perm[i]] = w[i]
             for i in 0..n {
-                x[(self.perm[i], j)] = y[(i, j)];
+                x[(self.perm[i], j)] = yj[i];
             }
         }
         x
@@ -242,8 +376,7 @@ impl Lu {
 
     /// `A^{-1}`.
     pub fn inverse(&self) -> Mat<f64> {
-        let n = self.lu.nrows();
-        self.solve(Mat::<f64>::identity(n, n).as_ref())
+        self.solve(Mat::<f64>::identity(self.n, self.n).as_ref())
     }
 }
 
@@ -262,6 +395,56 @@ mod tests {
         let xt = lu.solve_transpose(b.as_ref());
         let rt = &mul_tn(a.as_ref(), xt.as_ref()) - &b;
         assert!(fro(rt.as_ref()) < 1e-14);
+    }
+
+    #[test]
+    fn blocked_substitution_equals_the_textbook_loop_bit_for_bit() {
+        // any fixed 11x11 (not a multiple of the block) with a dominant diagonal
+        let n = 11;
+        let a = Mat::from_fn(n, n, |i, j| {
+            let v = ((i * 7 + j * 13) % 17) as f64 / 17.0 - 0.5;
+            if i == j {
+                v + 3.0
+            } else {
+                v
+            }
+        });
+        let b = Mat::from_fn(n, 3, |i, j| ((i + 5 * j) % 7) as f64 - 3.0);
+        let lu = Lu::new(a.as_ref()).unwrap();
+        let x = lu.solve(b.as_ref());
+        for j in 0..3 {
+            let mut y: Vec<f64> = (0..n).map(|i| b[(lu.perm[i], j)]).collect();
+            for k in 0..n {
+                for i in k + 1..n {
+                    y[i] -= lu.col(k)[i] * y[k];
+                }
+            }
+            for k in (0..n).rev() {
+                y[k] /= lu.col(k)[k];
+                for i in 0..k {
+                    y[i] -= lu.col(k)[i] * y[k];
+                }
+            }
+            for i in 0..n {
+                assert_eq!(x[(i, j)].to_bits(), y[i].to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn blocked_product_equals_the_textbook_loop_bit_for_bit() {
+        let a = Mat::from_fn(9, 7, |i, j| ((i * 3 + j * 5) % 11) as f64 / 7.0 - 0.6);
+        let b = Mat::from_fn(7, 5, |i, j| ((i * 2 + j * 9) % 13) as f64 / 3.0 - 1.9);
+        let c = mul(a.as_ref(), b.as_ref());
+        for i in 0..9 {
+            for j in 0..5 {
+                let mut s = 0.0;
+                for k in 0..7 {
+                    s += a[(i, k)] * b[(k, j)];
+                }
+                assert_eq!(c[(i, j)].to_bits(), s.to_bits());
+            }
+        }
     }
 
     #[test]

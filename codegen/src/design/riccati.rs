@@ -193,6 +193,12 @@ pub enum RiccatiError {
         /// Relative residual of the returned `P`.
         residual: f64,
     },
+    /// The iteration settled on a matrix that does not solve the equation.
+    #[error("the computed solution is inaccurate: relative residual {residual:.3e} exceeds {max:.0e}", max = MAX_RESIDUAL)]
+    Inaccurate {
+        /// Relative residual.
+        residual: f64,
+    },
     /// An eigenvalue computation failed.
     #[error("eigenvalue computation of {what} did not converge")]
     Eigen {
@@ -368,13 +374,24 @@ fn validate(pr: &RiccatiProblem<'_>) -> Result<Reduced, RiccatiError> {
         });
     }
 
-    let eig_a = certify::eigenvalues(at.as_ref()).ok_or(RiccatiError::Eigen { what: "A" })?;
-    if let Some(l) = certify::uncontrollable_unstable_mode(pr.domain, at.as_ref(), pr.b, &eig_a) {
+    Ok(Reduced { at, g, h })
+}
+
+/// Explains a failed solve: the PBH tests for an unstable or marginal mode
+/// that no input moves, or a boundary mode that `Q` does not see. They cost
+/// one eigendecomposition plus a singular-value decomposition per candidate
+/// mode, so they run only when the solve has already failed: a verified
+/// stabilizing solution is itself the certificate of stabilizability and
+/// detectability.
+fn diagnose(pr: &RiccatiProblem<'_>, red: &Reduced) -> Option<RiccatiError> {
+    let eig_a = certify::eigenvalues(red.at.as_ref())?;
+    if let Some(l) = certify::uncontrollable_unstable_mode(pr.domain, red.at.as_ref(), pr.b, &eig_a)
+    {
         let boundary = match pr.domain {
             TimeDomain::Continuous => l.0.abs() <= 1e-8,
             TimeDomain::Discrete => (l.0.hypot(l.1) - 1.0).abs() <= 1e-8,
         };
-        return Err(RiccatiError::NotStabilizable {
+        return Some(RiccatiError::NotStabilizable {
             re: l.0,
             im: l.1,
             where_: if boundary {
@@ -384,11 +401,8 @@ fn validate(pr: &RiccatiProblem<'_>) -> Result<Reduced, RiccatiError> {
             },
         });
     }
-    if let Some(l) = certify::unobservable_boundary_mode(pr.domain, at.as_ref(), h.as_ref(), &eig_a)
-    {
-        return Err(RiccatiError::NotDetectable { re: l.0, im: l.1 });
-    }
-    Ok(Reduced { at, g, h })
+    certify::unobservable_boundary_mode(pr.domain, red.at.as_ref(), red.h.as_ref(), &eig_a)
+        .map(|l| RiccatiError::NotDetectable { re: l.0, im: l.1 })
 }
 
 /// Doubling: `W = I + G H`, `A <- A W^-1 A`, `G <- G + A W^-1 G A'`,
@@ -580,15 +594,28 @@ pub fn solve_with(
     options: &SolveOptions,
 ) -> Result<RiccatiSolution, RiccatiError> {
     let red = validate(pr)?;
+    attempt(pr, &red, options).map_err(|e| diagnose(pr, &red).unwrap_or(e))
+}
+
+/// Largest relative residual accepted as a solution.
+pub const MAX_RESIDUAL: f64 = 1e-8;
+/// Relative residual above which Newton steps polish the doubling result.
+const REFINE_ABOVE: f64 = 1e-12;
+
+fn attempt(
+    pr: &RiccatiProblem<'_>,
+    red: &Reduced,
+    options: &SolveOptions,
+) -> Result<RiccatiSolution, RiccatiError> {
     let (a0, g0, h0) = match pr.domain {
         TimeDomain::Discrete => (red.at.clone(), red.g.clone(), red.h.clone()),
-        TimeDomain::Continuous => cayley(&red)?,
+        TimeDomain::Continuous => cayley(red)?,
     };
     let (mut p, iterations) = doubling(a0, g0, h0, options.max_doubling_steps)?;
     let (mut res, mut rel, mut k) = assess(pr, p.as_ref())?;
     let mut refinements = 0;
     for _ in 0..3 {
-        if rel <= 1e-13 {
+        if rel <= REFINE_ABOVE {
             break;
         }
         let acl = &pr.a.to_owned() - &dense::mul(pr.b, k.as_ref());
@@ -610,9 +637,11 @@ pub fn solve_with(
         what: "the closed loop A - B K",
     })?;
     let margin = certify::stability_margin(pr.domain, &eig);
+    // strictly inside, by more than rounding: an undamped mode computed at
+    // -1e-17 is on the boundary, not stable
     let stable = match pr.domain {
-        TimeDomain::Continuous => margin < 0.0,
-        TimeDomain::Discrete => margin < 1.0,
+        TimeDomain::Continuous => margin < -1e-12 * dense::fro(acl.as_ref()),
+        TimeDomain::Discrete => margin < 1.0 - 1e-12,
     };
     if !stable || !rel.is_finite() {
         let (measure, bound) = match pr.domain {
@@ -625,6 +654,9 @@ pub fn solve_with(
             bound,
             residual: rel,
         });
+    }
+    if rel > MAX_RESIDUAL {
+        return Err(RiccatiError::Inaccurate { residual: rel });
     }
     Ok(RiccatiSolution {
         p,
