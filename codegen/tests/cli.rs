@@ -31,7 +31,11 @@ fn lqr_error(name: &str, text: &str) -> String {
 fn one_line_failure(out: &Output) -> String {
     let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
-    assert!(out.stdout.is_empty(), "stdout: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.stdout.is_empty(),
+        "stdout: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     assert_eq!(stderr.lines().count(), 1, "not one line: {stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert!(stderr.starts_with("gainsched: error: "), "{stderr}");
@@ -105,7 +109,13 @@ fn robofly_report_names_states_and_time_constants() {
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("A = 129.19"), "{text}");
-    for name in ["dx", "theta", "Vo", "closed-loop time constants", "relative residual"] {
+    for name in [
+        "dx",
+        "theta",
+        "Vo",
+        "closed-loop time constants",
+        "relative residual",
+    ] {
         assert!(text.contains(name), "missing {name}: {text}");
     }
 }
@@ -128,7 +138,10 @@ fn toml_syntax_error_has_line_and_column() {
 
 #[test]
 fn json_syntax_error_has_line_and_column() {
-    let e = lqr_error("syntax.json", "{\n  \"kind\": \"continuous\",\n  \"A\": [[1.0,]]\n}");
+    let e = lqr_error(
+        "syntax.json",
+        "{\n  \"kind\": \"continuous\",\n  \"A\": [[1.0,]]\n}",
+    );
     assert!(e.contains("syntax.json:3:"), "{e}");
 }
 
@@ -141,13 +154,19 @@ fn unknown_key_is_rejected() {
 
 #[test]
 fn missing_matrix_is_named() {
-    let e = lqr_error("missing.toml", "kind = \"continuous\"\nA = [[1.0]]\nB = [[1.0]]\nQ = [[1.0]]\n");
+    let e = lqr_error(
+        "missing.toml",
+        "kind = \"continuous\"\nA = [[1.0]]\nB = [[1.0]]\nQ = [[1.0]]\n",
+    );
     assert!(e.contains("missing field `R`"), "{e}");
 }
 
 #[test]
 fn bad_kind_is_rejected() {
-    let e = lqr_error("kind.toml", &DOUBLE_INTEGRATOR.replace("continuous", "sampled"));
+    let e = lqr_error(
+        "kind.toml",
+        &DOUBLE_INTEGRATOR.replace("continuous", "sampled"),
+    );
     assert!(e.contains("kind.toml:1:"), "{e}");
     assert!(e.contains("continuous") && e.contains("discrete"), "{e}");
 }
@@ -158,7 +177,10 @@ fn ragged_matrix_is_rejected() {
         "ragged.toml",
         &DOUBLE_INTEGRATOR.replace("[[0.0, 1.0], [0.0, 0.0]]", "[[0.0, 1.0], [0.0]]"),
     );
-    assert!(e.contains("matrix A: row 2 has 1 entries but row 1 has 2"), "{e}");
+    assert!(
+        e.contains("matrix A: row 2 has 1 entries but row 1 has 2"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -178,13 +200,19 @@ fn non_finite_entry_is_rejected() {
 
 #[test]
 fn indefinite_r_is_rejected() {
-    let e = lqr_error("r.toml", &DOUBLE_INTEGRATOR.replace("R = [[1.0]]", "R = [[-1.0]]"));
+    let e = lqr_error(
+        "r.toml",
+        &DOUBLE_INTEGRATOR.replace("R = [[1.0]]", "R = [[-1.0]]"),
+    );
     assert!(e.contains("R is not positive definite"), "{e}");
 }
 
 #[test]
 fn indefinite_q_is_rejected() {
-    let e = lqr_error("q.toml", &DOUBLE_INTEGRATOR.replace("[0.0, 2.0]]", "[0.0, -2.0]]"));
+    let e = lqr_error(
+        "q.toml",
+        &DOUBLE_INTEGRATOR.replace("[0.0, 2.0]]", "[0.0, -2.0]]"),
+    );
     assert!(e.contains("Q is not positive semidefinite"), "{e}");
 }
 
@@ -217,6 +245,9 @@ fn unknown_extension_is_rejected() {
 fn bad_rate_is_rejected() {
     for rate in ["--rate=0", "--rate=-5", "--rate=inf", "--rate=NaN"] {
         let e = one_line_failure(&gainsched(&["lqr", "--model", "robofly", rate]));
-        assert!(e.contains("controller rate must be a positive finite number"), "{e}");
+        assert!(
+            e.contains("controller rate must be a positive finite number"),
+            "{e}"
+        );
     }
 }

@@ -180,7 +180,11 @@ fn forward_flight_with_drag_matches_closed_form() {
     let theta = (b_w * speed / (mtot * 9.81)).asin();
     let amp = (mtot * 9.81 * theta.cos() + 0.0024) / 3.27e-5;
     let vo = r_w * b_w * speed / 0.11e-6;
-    assert!((tp.x[7] - theta).abs() < 1e-12, "theta {} vs {theta}", tp.x[7]);
+    assert!(
+        (tp.x[7] - theta).abs() < 1e-12,
+        "theta {} vs {theta}",
+        tp.x[7]
+    );
     assert!((tp.u[0] - amp).abs() < 1e-9 * amp);
     assert!(tp.u[1].abs() < 1e-9);
     assert!((tp.u[2] - vo).abs() < 1e-9 * vo.abs());
@@ -226,5 +230,8 @@ fn unknown_names_are_rejected_with_the_valid_ones() {
     let spec = TrimSpec::new(BTreeMap::new(), &["thrust"], &["w"]);
     let msg = trim(&model, &spec, "hover", None).unwrap_err().to_string();
     assert!(msg.contains("unknown variable 'thrust'"), "{msg}");
-    assert!(msg.contains("dx, dy, dz, u, v, w, phi, theta, p, q, A, dA, Vo"), "{msg}");
+    assert!(
+        msg.contains("dx, dy, dz, u, v, w, phi, theta, p, q, A, dA, Vo"),
+        "{msg}"
+    );
 }

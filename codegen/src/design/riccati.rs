@@ -31,12 +31,20 @@
 //! Doubling can lose a few digits when the closed loop has poles very close
 //! to the boundary, so the result is finished by up to three Newton steps
 //! (Kleinman for CARE, Hewer for DARE; each a Lyapunov/Stein solve, see
-//! [`super::lyapunov`], [`super::stein`]) whenever the relative residual is above `1e-13`, each
-//! kept only if it lowers the residual. The problem is checked before solving
-//! (shapes, finiteness, symmetry, `R > 0`, `Q - S R^-1 S' >= 0`, PBH tests
-//! for stabilizability and boundary detectability) and the solution after it
-//! (closed-loop spectrum strictly stable, residual reported): a
-//! non-stabilizing solution is an error, never a silent result.
+//! [`super::lyapunov`], [`super::stein`]) whenever the relative residual is
+//! above `1e-12`, each kept only if it lowers the residual.
+//!
+//! The problem is checked before solving (shapes, finiteness, symmetry,
+//! `R > 0`, `Q - S R^-1 S' >= 0`) and the solution after it: the closed-loop
+//! spectrum must be strictly inside the stability region by more than
+//! rounding, and the relative residual at most [`MAX_RESIDUAL`]. A verified
+//! stabilizing solution is itself the proof that `(A, B)` is stabilizable and
+//! that no boundary mode escapes `Q`, so the Popov-Belevitch-Hautus tests
+//! (an eigendecomposition plus one SVD per candidate mode, the most expensive
+//! part of a solve) run only when the solve has failed, to name the cause:
+//! [`RiccatiError::NotStabilizable`] or [`RiccatiError::NotDetectable`]
+//! instead of a bare [`RiccatiError::NoConvergence`]. A non-stabilizing
+//! solution is an error, never a silent result.
 //!
 //! The CARE is mapped to a symplectic pencil in standard form by the Cayley
 //! transform with shift `gamma > 0` (`A_g = A - gamma I`,
