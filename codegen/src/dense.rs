@@ -151,8 +151,7 @@ pub fn from_rows(rows: &[&[f64]]) -> Mat<f64> {
     Mat::from_fn(n, m, |i, j| rows[i][j])
 }
 
-/// The LU factorization failed: a pivot was exactly zero or the matrix is
-/// numerically singular (reciprocal pivot growth below `1e-14`).
+/// The LU factorization failed: a pivot was exactly zero or not finite.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Singular {
     /// Smallest pivot magnitude over largest.
@@ -220,10 +219,10 @@ impl Lu {
                 }
             }
         }
+        // Only an exact zero (or non-finite) pivot is singular: badly scaled
+        // but regular matrices have tiny pivot ratios too, and the callers
+        // judge accuracy by residuals, not by this ratio.
         let pivot_ratio = if n == 0 { 1.0 } else { pmin / pmax };
-        if pivot_ratio < 1e-14 {
-            return Err(Singular { pivot_ratio });
-        }
         Ok(Self {
             n,
             lu,

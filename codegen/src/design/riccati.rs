@@ -459,18 +459,18 @@ fn doubling(
 /// `(E_0, G_0, H_0)` of a symplectic pencil in standard form.
 type Sympl = (Mat<f64>, Mat<f64>, Mat<f64>);
 
-fn cayley(r: &Reduced) -> Result<Sympl, RiccatiError> {
-    let n = r.at.nrows();
-    let fa = dense::fro(r.at.as_ref()) / (n as f64).sqrt();
-    let fgh = (dense::fro(r.g.as_ref()) * dense::fro(r.h.as_ref())).sqrt() / (n as f64).sqrt();
+fn cayley(at: &Mat<f64>, g: &Mat<f64>, h: &Mat<f64>) -> Result<Sympl, RiccatiError> {
+    let n = at.nrows();
+    let fa = dense::fro(at.as_ref()) / (n as f64).sqrt();
+    let fgh = (dense::fro(g.as_ref()) * dense::fro(h.as_ref())).sqrt() / (n as f64).sqrt();
     let mut gamma = fa.max(fgh).max(1e-6);
     let mut last = 0.0;
     for _ in 0..6 {
-        let ag = dense::add_diag(r.at.as_ref(), -gamma);
+        let ag = dense::add_diag(at.as_ref(), -gamma);
         if let Ok(ag_lu) = Lu::new(ag.as_ref()) {
             if ag_lu.pivot_ratio > 1e-8 {
-                let agi_g = ag_lu.solve(r.g.as_ref());
-                let w = &ag.transpose().to_owned() + &dense::mul(r.h.as_ref(), agi_g.as_ref());
+                let agi_g = ag_lu.solve(g.as_ref());
+                let w = &ag.transpose().to_owned() + &dense::mul(h.as_ref(), agi_g.as_ref());
                 match Lu::new(w.as_ref()) {
                     Ok(w_lu) if w_lu.pivot_ratio > 1e-10 => {
                         let id = Mat::<f64>::identity(n, n);
@@ -488,7 +488,7 @@ fn cayley(r: &Reduced) -> Result<Sympl, RiccatiError> {
                             .as_ref(),
                         );
                         // H0 = 2g W^-1 H A_g^-1 = 2g W^-1 (A_g^-T H)^T
-                        let agt_h = ag_lu.solve_transpose(r.h.as_ref());
+                        let agt_h = ag_lu.solve_transpose(h.as_ref());
                         let h0 = dense::symmetrize(
                             dense::scale(w_lu.solve(agt_h.transpose()).as_ref(), 2.0 * gamma)
                                 .as_ref(),
@@ -602,28 +602,89 @@ pub fn solve_with(
     options: &SolveOptions,
 ) -> Result<RiccatiSolution, RiccatiError> {
     let red = validate(pr)?;
-    attempt(pr, &red, options).map_err(|e| diagnose(pr, &red).unwrap_or(e))
+    attempt(pr, &red, options)
 }
 
 /// Largest relative residual accepted as a solution.
 pub const MAX_RESIDUAL: f64 = 1e-8;
 /// Relative residual above which Newton steps polish the doubling result.
-const REFINE_ABOVE: f64 = 1e-12;
+const REFINE_ABOVE: f64 = 1e-14;
 
 fn attempt(
     pr: &RiccatiProblem<'_>,
     red: &Reduced,
     options: &SolveOptions,
 ) -> Result<RiccatiSolution, RiccatiError> {
+    let direct =
+        doubled(pr, red, &red.h, options).and_then(|(p, it)| finish(pr, p, it, Newton::Polish));
+    match direct {
+        Ok(sol) => Ok(sol),
+        Err(first) => {
+            // Name the cause when the PBH tests find one: then no
+            // stabilizing solution exists and nothing more is tried.
+            if let Some(cause) = diagnose(pr, red) {
+                return Err(cause);
+            }
+            // The doubling iterates keep every mode that `Q` does not see at
+            // zero cost (`H_k x = 0` whenever `Q x = 0` and `A x = l x`), so
+            // with an unstable mode invisible to `Q` they converge to the
+            // minimal, not the stabilizing, solution; badly scaled data can
+            // also break the doubling down. Then solve the regularized
+            // problem `Q + delta I` (detectable) for a stabilizing start and
+            // run Newton (Kleinman / Hewer) on the original problem: from any
+            // stabilizing start it converges to the stabilizing solution.
+            let n = red.h.nrows() as f64;
+            let delta = (1e-3 * dense::fro(red.h.as_ref()) / n.sqrt()).max(1e-6);
+            let h_reg = dense::add_diag(red.h.as_ref(), delta);
+            let Ok((p0, it)) = doubled(pr, red, &h_reg, options) else {
+                return Err(first);
+            };
+            finish(pr, p0, it, Newton::FromStabilizing).map_err(|_| first)
+        }
+    }
+}
+
+/// How many Newton steps to take after the doubling.
+#[derive(Clone, Copy, PartialEq)]
+enum Newton {
+    /// A few steps, each kept only if it lowers the residual, and only when
+    /// the residual is above [`REFINE_ABOVE`].
+    Polish,
+    /// Iterate from a stabilizing (not yet accurate) start until the update
+    /// stalls.
+    FromStabilizing,
+}
+
+/// The doubling solution for state weight `h` (the reduced `H`, or a
+/// regularized copy).
+fn doubled(
+    pr: &RiccatiProblem<'_>,
+    red: &Reduced,
+    h: &Mat<f64>,
+    options: &SolveOptions,
+) -> Result<(Mat<f64>, usize), RiccatiError> {
     let (a0, g0, h0) = match pr.domain {
-        TimeDomain::Discrete => (red.at.clone(), red.g.clone(), red.h.clone()),
-        TimeDomain::Continuous => cayley(red)?,
+        TimeDomain::Discrete => (red.at.clone(), red.g.clone(), h.clone()),
+        TimeDomain::Continuous => cayley(&red.at, &red.g, h)?,
     };
-    let (mut p, iterations) = doubling(a0, g0, h0, options.max_doubling_steps)?;
+    doubling(a0, g0, h0, options.max_doubling_steps)
+}
+
+/// Newton steps on the original equation, then the certificate.
+fn finish(
+    pr: &RiccatiProblem<'_>,
+    mut p: Mat<f64>,
+    iterations: usize,
+    mode: Newton,
+) -> Result<RiccatiSolution, RiccatiError> {
     let (mut res, mut rel, mut k) = assess(pr, p.as_ref())?;
     let mut refinements = 0;
-    for _ in 0..3 {
-        if rel <= REFINE_ABOVE {
+    let max_steps = match mode {
+        Newton::Polish => 8,
+        Newton::FromStabilizing => 60,
+    };
+    for _ in 0..max_steps {
+        if mode == Newton::Polish && rel <= REFINE_ABOVE {
             break;
         }
         let acl = &pr.a.to_owned() - &dense::mul(pr.b, k.as_ref());
@@ -634,11 +695,19 @@ fn attempt(
         let Some(delta) = delta else { break };
         let p_new = dense::symmetrize((&p + &delta).as_ref());
         let (res_new, rel_new, k_new) = assess(pr, p_new.as_ref())?;
-        if rel_new.is_nan() || rel_new >= rel {
+        if !rel_new.is_finite() || (mode == Newton::Polish && rel_new >= 0.5 * rel) {
+            if rel_new < rel {
+                (p, rel, k) = (p_new, rel_new, k_new);
+                refinements += 1;
+            }
             break;
         }
+        let step = dense::fro(delta.as_ref()) / dense::fro(p_new.as_ref()).max(f64::MIN_POSITIVE);
         (p, res, rel, k) = (p_new, res_new, rel_new, k_new);
         refinements += 1;
+        if mode == Newton::FromStabilizing && (step <= 1e-15 || rel <= 1e-15) {
+            break;
+        }
     }
     let acl = &pr.a.to_owned() - &dense::mul(pr.b, k.as_ref());
     let eig = certify::eigenvalues(acl.as_ref()).ok_or(RiccatiError::Eigen {
@@ -648,8 +717,8 @@ fn attempt(
     // strictly inside, by more than rounding: an undamped mode computed at
     // -1e-17 is on the boundary, not stable
     let stable = match pr.domain {
-        TimeDomain::Continuous => margin < -1e-12 * dense::fro(acl.as_ref()),
-        TimeDomain::Discrete => margin < 1.0 - 1e-12,
+        TimeDomain::Continuous => margin < -64.0 * f64::EPSILON * dense::fro(acl.as_ref()),
+        TimeDomain::Discrete => margin < 1.0 - 64.0 * f64::EPSILON,
     };
     if !stable || !rel.is_finite() {
         let (measure, bound) = match pr.domain {
