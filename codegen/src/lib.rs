@@ -8,7 +8,11 @@
 
 pub mod dense;
 pub mod design;
+pub mod emit;
+pub mod generate;
 pub mod linearize;
 pub mod lqr_file;
 pub mod model;
+pub mod schedule;
+pub mod spec;
 pub mod trim;

@@ -39,6 +39,84 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Generate the no_std schedule module of a spec into `DIR/<name>.rs`.
+    Generate {
+        /// Schedule spec (.toml).
+        spec: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write every grid point's data as JSON to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write nothing; exit non-zero if `DIR/<name>.rs` differs from what would be generated.
+        #[arg(long)]
+        check: bool,
+    },
+}
+
+fn run_generate(
+    spec: &std::path::Path,
+    out: &std::path::Path,
+    json_out: Option<&std::path::Path>,
+    check: bool,
+) -> Result<(), String> {
+    use gainsched_codegen::generate::{generate_file, write_if_changed};
+    let g = generate_file(spec).map_err(|e| e.to_string())?;
+    let target = out.join(&g.file_name);
+    if check {
+        let current = std::fs::read_to_string(&target).unwrap_or_default();
+        if current != g.source {
+            return Err(format!(
+                "{} is out of date with {} (regenerate with `gainsched generate {} --out {}`)",
+                target.display(),
+                spec.display(),
+                spec.display(),
+                out.display()
+            ));
+        }
+        print!("{}", g.report);
+        println!("{} is up to date", target.display());
+        return Ok(());
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
+    if let Some(path) = json_out {
+        let nodes: Vec<Value> = g
+            .grid
+            .nodes
+            .iter()
+            .map(|n| {
+                json!({
+                    "label": n.label,
+                    "index": n.index,
+                    "scheduling_values": n.values,
+                    "x_trim": n.x_trim,
+                    "u_trim": n.u_trim,
+                    "trim_residual": n.trim_residual,
+                    "trim_remaining": n.remaining.iter().map(|(s, v)| json!({"state": s, "derivative": v})).collect::<Vec<_>>(),
+                    "A": rows(n.a.as_ref()),
+                    "B": rows(n.b.as_ref()),
+                    "A_design": rows(n.design_a.as_ref()),
+                    "B_design": rows(n.design_b.as_ref()),
+                    "K": rows(n.lqr.k.as_ref()),
+                    "P": rows(n.lqr.p.as_ref()),
+                    "closed_loop_eigenvalues": n.lqr.closed_loop_eigenvalues.iter().map(|e| [e.0, e.1]).collect::<Vec<_>>(),
+                    "riccati_residual": n.lqr.residual,
+                })
+            })
+            .collect();
+        let doc = json!({
+            "spec": spec.display().to_string(),
+            "domain": g.grid.domain,
+            "nodes": nodes,
+            "midpoints": g.grid.midpoints.iter().map(|m| json!({"label": m.label, "margin": m.margin})).collect::<Vec<_>>(),
+        });
+        write_if_changed(path, &format!("{doc}\n")).map_err(|e| e.to_string())?;
+    }
+    write_if_changed(&target, &g.source).map_err(|e| e.to_string())?;
+    print!("{}", g.report);
+    println!("wrote {}", target.display());
+    Ok(())
 }
 
 fn rows(m: MatRef<'_, f64>) -> Value {
@@ -244,6 +322,12 @@ fn main() -> ExitCode {
             (None, Some(_)) => run_model(*rate, *json),
             (None, None) => Err("give a problem FILE or --model".to_string()),
         },
+        Command::Generate {
+            spec,
+            out,
+            json,
+            check,
+        } => run_generate(spec, out, json.as_deref(), *check),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

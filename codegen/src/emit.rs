@@ -1,0 +1,251 @@
+//! Emission of a schedule as a `no_std` Rust module: data only, typed by
+//! `gainsched-runtime` structs, built with `quote!` and formatted with
+//! prettyplease.
+//!
+//! The module is written to be `include!`d (inside a `mod`) or used as a
+//! module file: it has no inner attributes and refers to the runtime by full
+//! path. Every float is printed in its shortest round-trip form for the
+//! table's precision, so parsing the literal gives back exactly the value
+//! that was rounded from the design; nothing in the output depends on the
+//! machine, the time or the thread count.
+
+use crate::schedule::GridResult;
+use crate::spec::{Precision, Spec};
+use proc_macro2::{Literal, TokenStream};
+use quote::{format_ident, quote};
+use std::str::FromStr;
+
+/// Emission failed: our own output did not parse (an internal error).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("internal error: the generated module for '{module}' does not parse: {cause}")]
+pub struct EmitError {
+    /// Module name.
+    pub module: String,
+    /// Parser message.
+    pub cause: String,
+}
+
+/// Version of the generator, stamped into every output.
+pub const GENERATOR_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// One float literal of the table's type; negative values as `-lit`.
+fn float(v: f64, p: Precision) -> TokenStream {
+    let (text, neg) = match p {
+        Precision::F32 => {
+            let x = v as f32;
+            (format!("{:e}f32", x.abs()), x.is_sign_negative())
+        }
+        Precision::F64 => (format!("{:e}f64", v.abs()), v.is_sign_negative()),
+    };
+    // `{:e}` of a finite float is its shortest round-trip form in scientific
+    // notation (e.g. `1.2919449e2`); scientific notation also keeps clippy's
+    // `approx_constant` from mistaking a breakpoint of 30 deg for PI/6. The
+    // spec validator rejected non-finite input.
+    let lit = Literal::from_str(&text).expect("the shortest form of a finite float is a literal");
+    if neg {
+        quote!(-#lit)
+    } else {
+        quote!(#lit)
+    }
+}
+
+fn floats(vs: &[f64], p: Precision) -> TokenStream {
+    let items = vs.iter().map(|v| float(*v, p));
+    quote!([#(#items),*])
+}
+
+fn strings(vs: &[String]) -> TokenStream {
+    quote!([#(#vs),*])
+}
+
+/// Doc attributes, one per line, each starting with a space (`/// text`).
+fn doc(text: &str) -> TokenStream {
+    let lines = text.lines().map(|l| format!(" {l}"));
+    quote!(#(#[doc = #lines])*)
+}
+
+fn usize_lit(v: usize) -> Literal {
+    Literal::usize_unsuffixed(v)
+}
+
+/// Size in bytes of the emitted numeric tables (axes, K, trims, constraints).
+pub fn table_bytes(spec: &Spec) -> usize {
+    let w = match spec.precision {
+        Precision::F32 => 4,
+        Precision::F64 => 8,
+    };
+    let (nx, nu) = (spec.states.len(), spec.inputs.len());
+    let nodes = spec.grid_size();
+    let axes: usize = spec.axes.iter().map(|a| a.breakpoints.len()).sum();
+    let nc = spec.constraints.h.len();
+    w * (axes + nodes * (nu * nx + nx + nu) + nc * (nu + 1))
+}
+
+/// Builds the module source (without the header comment).
+pub fn module(spec: &Spec, grid: &GridResult) -> Result<String, EmitError> {
+    let p = spec.precision;
+    let ty = match p {
+        Precision::F32 => quote!(f32),
+        Precision::F64 => quote!(f64),
+    };
+    let (nx, nu) = (spec.states.len(), spec.inputs.len());
+    let nc = spec.constraints.h.len();
+    let (nx_l, nu_l, ns_l, nc_l) = (
+        usize_lit(nx),
+        usize_lit(nu),
+        usize_lit(spec.axes.len()),
+        usize_lit(nc),
+    );
+    let nodes_l = usize_lit(grid.nodes.len());
+
+    let axis_idents: Vec<_> = spec
+        .axes
+        .iter()
+        .map(|a| format_ident!("AXIS_{}", a.variable.to_uppercase()))
+        .collect();
+    let axis_items = spec.axes.iter().zip(&axis_idents).map(|(a, id)| {
+        let len = usize_lit(a.breakpoints.len());
+        let vals = floats(&a.breakpoints, p);
+        let d = doc(&format!(
+            "Breakpoints of `{}` in SI units (written in {} in the spec), strictly increasing.",
+            a.variable, a.unit
+        ));
+        quote! {
+            #d
+            pub static #id: [#ty; #len] = #vals;
+        }
+    });
+    let k_rows = grid.nodes.iter().map(|n| {
+        let rows = (0..nu).map(|i| {
+            let row: Vec<f64> = (0..nx).map(|j| n.lqr.k[(i, j)]).collect();
+            floats(&row, p)
+        });
+        quote!([#(#rows),*])
+    });
+    let x_rows = grid.nodes.iter().map(|n| floats(&n.x_trim, p));
+    let u_rows = grid.nodes.iter().map(|n| floats(&n.u_trim, p));
+    let c = &spec.constraints;
+    let g_rows = (0..nc).map(|i| {
+        let row: Vec<f64> = (0..nu).map(|j| c.g[(i, j)]).collect();
+        floats(&row, p)
+    });
+    let h = floats(&c.h, p);
+    let states = strings(&spec.states);
+    let inputs = strings(&spec.inputs);
+    let axis_names = strings(
+        &spec
+            .axes
+            .iter()
+            .map(|a| a.variable.clone())
+            .collect::<Vec<_>>(),
+    );
+    let rate = match spec.rate_hz {
+        Some(hz) => {
+            let lit = Literal::f64_suffixed(hz);
+            quote!(#lit)
+        }
+        None => quote!(0.0f64),
+    };
+    let axis_checks = axis_idents.iter().map(|id| {
+        quote! {
+            let mut i = 1;
+            while i < #id.len() {
+                assert!(#id[i] > #id[i - 1], "breakpoints must be strictly increasing");
+                i += 1;
+            }
+        }
+    });
+    let mut axis_product = TokenStream::new();
+    for (i, id) in axis_idents.iter().enumerate() {
+        if i > 0 {
+            axis_product.extend(quote!(*));
+        }
+        axis_product.extend(quote!(#id.len()));
+    }
+    let constraint_docs: Vec<String> = c.labels.iter().map(|l| format!("- `{l}`")).collect();
+    let constraint_doc = doc(&format!(
+        "Input constraints `G u <= h`, one row each:\n{}",
+        if constraint_docs.is_empty() {
+            "(none)".to_string()
+        } else {
+            constraint_docs.join("\n")
+        }
+    ));
+    let tokens = quote! {
+        /// Number of states.
+        pub const NX: usize = #nx_l;
+        /// Number of inputs.
+        pub const NU: usize = #nu_l;
+        /// Number of scheduling axes.
+        pub const NS: usize = #ns_l;
+        /// Number of input-constraint rows.
+        pub const NC: usize = #nc_l;
+        /// Number of grid nodes (last axis fastest).
+        pub const NODES: usize = #nodes_l;
+        /// Controller rate the gains were designed for, Hz (0 = continuous-time design).
+        pub const RATE_HZ: f64 = #rate;
+
+        #(#axis_items)*
+
+        /// LQR gain at every node, `u = u_trim - K (x - x_ref)`, rows per input.
+        pub static K: [[[#ty; NX]; NU]; NODES] = [#(#k_rows),*];
+        /// Trim state at every node, SI units.
+        pub static X_TRIM: [[#ty; NX]; NODES] = [#(#x_rows),*];
+        /// Trim input at every node.
+        pub static U_TRIM: [[#ty; NU]; NODES] = [#(#u_rows),*];
+
+        #constraint_doc
+        pub static SCHEDULE: gainsched_runtime::Schedule<#ty, NX, NU, NS, NC> = gainsched_runtime::Schedule {
+            format_version: gainsched_runtime::FORMAT_VERSION,
+            state_names: #states,
+            input_names: #inputs,
+            axis_names: #axis_names,
+            axes: [#(&#axis_idents),*],
+            k: &K,
+            x_trim: &X_TRIM,
+            u_trim: &U_TRIM,
+            constraints: gainsched_runtime::InputConstraints {
+                g: [#(#g_rows),*],
+                h: #h,
+            },
+        };
+
+        const _: () = {
+            assert!(gainsched_runtime::FORMAT_VERSION == 1, "generated for table format 1");
+            assert!(#axis_product == NODES, "grid size");
+            #(#axis_checks)*
+        };
+    };
+    let file: syn::File = syn::parse2(tokens).map_err(|e| EmitError {
+        module: spec.name.clone(),
+        cause: e.to_string(),
+    })?;
+    Ok(prettyplease::unparse(&file))
+}
+
+/// The header: generator version and spec hash, no timestamps.
+pub fn header(spec: &Spec) -> String {
+    let file = spec.file.file_name().map_or_else(
+        || spec.file.display().to_string(),
+        |f| f.to_string_lossy().to_string(),
+    );
+    format!(
+        "// @generated by gainsched-codegen {GENERATOR_VERSION} from {file} (sha256 {})\n\
+         // Do not edit: regenerate with `gainsched generate {file} --out DIR`.\n\
+         // Module `{}`: {} states, {} inputs, {} grid nodes over [{}], {} tables.\n\n",
+        spec.sha256,
+        spec.name,
+        spec.states.len(),
+        spec.inputs.len(),
+        spec.grid_size(),
+        spec.axes
+            .iter()
+            .map(|a| a.variable.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        match spec.precision {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        }
+    )
+}

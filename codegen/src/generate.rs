@@ -1,0 +1,206 @@
+//! `generate(&Spec)`: the pure entry point (reads no environment, writes no
+//! files), and the thin helpers for the CLI and for `build.rs`.
+
+use crate::design::TimeDomain;
+use crate::emit::{self, EmitError};
+use crate::schedule::{self, GridError, GridResult};
+use crate::spec::{ReadError, Spec};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// A generated schedule.
+#[derive(Debug, Clone)]
+pub struct Generated {
+    /// File name for the module (`<name>.rs`).
+    pub file_name: String,
+    /// The module source, header included.
+    pub source: String,
+    /// The per-node results, for reports and JSON.
+    pub grid: GridResult,
+    /// Human-readable generation report.
+    pub report: String,
+    /// Size of the numeric tables, bytes.
+    pub table_bytes: usize,
+}
+
+/// Why generation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum GenerateError {
+    /// The spec could not be read or is invalid.
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// Grid points failed (all of them listed).
+    #[error(transparent)]
+    Grid(#[from] GridError),
+    /// Internal emission failure.
+    #[error(transparent)]
+    Emit(#[from] EmitError),
+    /// Writing the output failed.
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        /// Target file.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+}
+
+/// Runs the pipeline and emits the module.
+pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
+    let grid = schedule::run(spec)?;
+    let source = format!("{}{}", emit::header(spec), emit::module(spec, &grid)?);
+    let table_bytes = emit::table_bytes(spec);
+    let report = report(spec, &grid, table_bytes);
+    Ok(Generated {
+        file_name: format!("{}.rs", spec.name),
+        source,
+        grid,
+        report,
+        table_bytes,
+    })
+}
+
+fn report(spec: &Spec, grid: &GridResult, table_bytes: usize) -> String {
+    let mut r = String::new();
+    let dims: Vec<String> = spec
+        .axes
+        .iter()
+        .map(|a| format!("{} ({} points)", a.variable, a.breakpoints.len()))
+        .collect();
+    let _ = writeln!(
+        r,
+        "{}: {} grid nodes over {}; {} design{}",
+        spec.name,
+        grid.nodes.len(),
+        dims.join(" x "),
+        match grid.domain {
+            TimeDomain::Continuous => "continuous-time".to_string(),
+            TimeDomain::Discrete => "discrete-time".to_string(),
+        },
+        spec.rate_hz
+            .map_or(String::new(), |hz| format!(" at {hz} Hz"))
+    );
+    let (measure, bound) = match grid.domain {
+        TimeDomain::Continuous => ("spectral abscissa", "< 0"),
+        TimeDomain::Discrete => ("spectral radius", "< 1"),
+    };
+    if let Some(worst) = grid
+        .nodes
+        .iter()
+        .max_by(|a, b| a.lqr.stability_margin.total_cmp(&b.lqr.stability_margin))
+    {
+        let _ = writeln!(
+            r,
+            "worst closed-loop eigenvalue at the nodes: {measure} {:.6} ({bound}) at {}",
+            worst.lqr.stability_margin, worst.label
+        );
+    }
+    let tau = |m: f64| match grid.domain {
+        TimeDomain::Continuous => -1.0 / m,
+        TimeDomain::Discrete => -1.0 / (spec.rate_hz.unwrap_or(1.0) * m.ln()),
+    };
+    let slow = grid
+        .nodes
+        .iter()
+        .map(|n| tau(n.lqr.stability_margin))
+        .fold(0.0f64, f64::max);
+    let _ = writeln!(r, "slowest closed-loop time constant: {slow:.3} s");
+    if let Some(m) = grid
+        .midpoints
+        .iter()
+        .max_by(|a, b| a.margin.total_cmp(&b.margin))
+    {
+        let _ = writeln!(
+            r,
+            "frozen-parameter check at {} cell midpoints (interpolated gain): worst {measure} {:.6} at {}",
+            grid.midpoints.len(),
+            m.margin,
+            m.label
+        );
+    }
+    let worst_res = grid
+        .nodes
+        .iter()
+        .map(|n| n.lqr.residual)
+        .fold(0.0f64, f64::max);
+    let worst_trim = grid
+        .nodes
+        .iter()
+        .map(|n| n.trim_residual)
+        .fold(0.0f64, f64::max);
+    let _ = writeln!(
+        r,
+        "worst Riccati relative residual {worst_res:.2e}; worst trim residual {worst_trim:.2e}"
+    );
+    let drifts: Vec<String> = grid
+        .nodes
+        .iter()
+        .flat_map(|n| n.remaining.iter().map(|(s, _)| s.clone()))
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    if !drifts.is_empty() {
+        let _ = writeln!(
+            r,
+            "derivatives that the trim cannot cancel somewhere on the grid (frozen operating points): {}",
+            drifts.join(", ")
+        );
+    }
+    let _ = writeln!(r, "tables: {table_bytes} bytes");
+    r
+}
+
+/// Reads a spec and generates it.
+pub fn generate_file(path: &Path) -> Result<Generated, GenerateError> {
+    let spec = Spec::read(path)?;
+    generate(&spec)
+}
+
+/// Writes `contents` to `path` atomically (temporary file in the same
+/// directory, then rename) and only when the content differs. Returns
+/// whether the file was written.
+pub fn write_if_changed(path: &Path, contents: &str) -> Result<bool, GenerateError> {
+    if std::fs::read_to_string(path).is_ok_and(|old| old == contents) {
+        return Ok(false);
+    }
+    let err = |source| GenerateError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    let tmp = path.with_extension("rs.tmp");
+    std::fs::write(&tmp, contents).map_err(err)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        err(e)
+    })?;
+    Ok(true)
+}
+
+/// For `build.rs`: generates `spec` into `$OUT_DIR/<name>.rs` (written only
+/// when it changed), prints `cargo:rerun-if-changed` for the spec, and
+/// returns the path to `include!`.
+///
+/// ```no_run
+/// // build.rs
+/// let out = gainsched_codegen::generate::build_rs("../../schedules/robofly-envelope.toml")
+///     .unwrap_or_else(|e| panic!("{e}"));
+/// // src/main.rs: mod schedule { include!(concat!(env!("OUT_DIR"), "/robofly_envelope.rs")); }
+/// # let _ = out;
+/// ```
+pub fn build_rs(spec: impl AsRef<Path>) -> Result<PathBuf, GenerateError> {
+    let spec = spec.as_ref();
+    println!("cargo:rerun-if-changed={}", spec.display());
+    let out_dir = std::env::var_os("OUT_DIR")
+        .map(PathBuf::from)
+        .ok_or_else(|| GenerateError::Write {
+            path: PathBuf::from("$OUT_DIR"),
+            source: std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                "OUT_DIR is not set (call this from build.rs)",
+            ),
+        })?;
+    let g = generate_file(spec)?;
+    let path = out_dir.join(&g.file_name);
+    write_if_changed(&path, &g.source)?;
+    Ok(path)
+}
