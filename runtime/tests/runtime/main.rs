@@ -1,0 +1,8 @@
+//! Integration tests of `gainsched-runtime` (host, std): interpolation,
+//! projection, the control law and property tests of its guarantees.
+
+mod control;
+mod interp;
+mod project;
+mod props;
+mod support;
