@@ -27,7 +27,13 @@ cargo build -p gainsched-runtime --target thumbv7em-none-eabihf --release
 step "cargo test"
 cargo test --workspace
 
-step "SciPy cross-check"
 cargo build --release -p gainsched-codegen --bin gainsched
+
+step "checked-in generated schedules are up to date"
+for spec in schedules/*.toml; do
+    target/release/gainsched generate "$spec" --out schedules --check
+done
+
+step "SciPy cross-check"
 bash tests/python/venv.sh
 target/py-venv/bin/python tests/python/check_scipy.py --bin target/release/gainsched
