@@ -26,10 +26,25 @@ fn owned(m: MatRef<'_, f64>) -> Mat<f64> {
 pub fn mul(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     assert_eq!(a.ncols(), b.nrows(), "mul: inner dimensions");
     let a = owned(a);
+    let mut c = Mat::<f64>::zeros(a.nrows(), b.ncols());
+    mul_into(&mut c, &a, b);
+    c
+}
+
+/// `C = A * B` into an existing `C` of the right shape, without allocating
+/// (the hot loops of the doubling reuse their buffers). Same arithmetic as
+/// [`mul`].
+pub fn mul_into(c: &mut Mat<f64>, a: &Mat<f64>, b: MatRef<'_, f64>) {
+    assert_eq!(a.ncols(), b.nrows(), "mul_into: inner dimensions");
+    assert_eq!(
+        (c.nrows(), c.ncols()),
+        (a.nrows(), b.ncols()),
+        "mul_into: output shape"
+    );
     let (n, p, m) = (a.nrows(), a.ncols(), b.ncols());
-    let mut c = Mat::<f64>::zeros(n, m);
     for j in 0..m {
         let cj = c.col_as_slice_mut(j);
+        cj.fill(0.0);
         let mut k = 0;
         while k + 4 <= p {
             let (b0, b1, b2, b3) = (b[(k, j)], b[(k + 1, j)], b[(k + 2, j)], b[(k + 3, j)]);
@@ -57,7 +72,28 @@ pub fn mul(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
             k += 1;
         }
     }
-    c
+}
+
+/// `C = A^T * B` into an existing `C`: dot products of contiguous columns,
+/// accumulated in increasing `k` like [`mul`], so bit-identical to
+/// `mul(A^T, B)`.
+pub fn mul_tn_into(c: &mut Mat<f64>, a: &Mat<f64>, b: &Mat<f64>) {
+    assert_eq!(a.nrows(), b.nrows(), "mul_tn_into: inner dimensions");
+    assert_eq!(
+        (c.nrows(), c.ncols()),
+        (a.ncols(), b.ncols()),
+        "mul_tn_into: output shape"
+    );
+    for j in 0..b.ncols() {
+        let bj = b.col_as_slice(j);
+        for i in 0..a.ncols() {
+            let mut t = 0.0;
+            for (x, y) in a.col_as_slice(i).iter().zip(bj) {
+                t += x * y;
+            }
+            c[(i, j)] = t;
+        }
+    }
 }
 
 /// `A^T * B`.
@@ -174,13 +210,30 @@ impl Lu {
     pub fn new(a: MatRef<'_, f64>) -> Result<Self, Singular> {
         assert_eq!(a.nrows(), a.ncols(), "Lu::new: square matrix");
         let n = a.nrows();
-        let mut lu = vec![0.0; n * n];
+        let mut lu = Self {
+            n,
+            lu: vec![0.0; n * n],
+            perm: (0..n).collect(),
+            pivot_ratio: 1.0,
+        };
+        lu.refactor(a)?;
+        Ok(lu)
+    }
+
+    /// Factorizes `a` (same size as before) into this factorization's
+    /// buffers, without allocating.
+    pub fn refactor(&mut self, a: MatRef<'_, f64>) -> Result<(), Singular> {
+        let n = self.n;
+        assert_eq!((a.nrows(), a.ncols()), (n, n), "Lu::refactor: same size");
+        let lu = &mut self.lu;
         for j in 0..n {
             for i in 0..n {
                 lu[j * n + i] = a[(i, j)];
             }
         }
-        let mut perm: Vec<usize> = (0..n).collect();
+        for (i, p) in self.perm.iter_mut().enumerate() {
+            *p = i;
+        }
         let (mut pmin, mut pmax) = (f64::INFINITY, 0.0f64);
         for k in 0..n {
             let colk = &lu[k * n..(k + 1) * n];
@@ -198,7 +251,7 @@ impl Lu {
                 return Err(Singular { pivot_ratio: 0.0 });
             }
             if p != k {
-                perm.swap(p, k);
+                self.perm.swap(p, k);
                 for j in 0..n {
                     lu.swap(j * n + k, j * n + p);
                 }
@@ -222,13 +275,22 @@ impl Lu {
         // Only an exact zero (or non-finite) pivot is singular: badly scaled
         // but regular matrices have tiny pivot ratios too, and the callers
         // judge accuracy by residuals, not by this ratio.
-        let pivot_ratio = if n == 0 { 1.0 } else { pmin / pmax };
-        Ok(Self {
-            n,
-            lu,
-            perm,
-            pivot_ratio,
-        })
+        self.pivot_ratio = if n == 0 { 1.0 } else { pmin / pmax };
+        Ok(())
+    }
+
+    /// Overwrites `x` with `A^-1 x` (column by column; `scratch` holds one
+    /// column, length `n`).
+    pub fn solve_in_place(&self, x: &mut Mat<f64>, scratch: &mut [f64]) {
+        for j in 0..x.ncols() {
+            let xj = x.col_as_slice_mut(j);
+            for (i, s) in scratch.iter_mut().enumerate().take(self.n) {
+                *s = xj[self.perm[i]];
+            }
+            xj.copy_from_slice(&scratch[..self.n]);
+            self.forward(xj);
+            self.backward(xj);
+        }
     }
 
     fn col(&self, k: usize) -> &[f64] {

@@ -415,36 +415,74 @@ fn diagnose(pr: &RiccatiProblem<'_>, red: &Reduced) -> Option<RiccatiError> {
 
 /// Doubling: `W = I + G H`, `A <- A W^-1 A`, `G <- G + A W^-1 G A'`,
 /// `H <- H + A' H W^-1 A`; `H` converges to the stabilizing solution.
+///
+/// All buffers are allocated once: at RoboFly size (`n = 10`) allocation
+/// and copying cost more than the arithmetic, and a gain schedule runs this
+/// loop at every grid node.
 fn doubling(
     mut a: Mat<f64>,
     mut g: Mat<f64>,
     mut h: Mat<f64>,
     max_steps: usize,
 ) -> Result<(Mat<f64>, usize), RiccatiError> {
+    let n = a.nrows();
+    let z = || Mat::<f64>::zeros(n, n);
+    let (mut w, mut wa, mut wg, mut t1, mut t2) = (z(), z(), z(), z(), z());
+    let (mut a_next, mut g_next, mut h_next) = (z(), z(), z());
+    let mut scratch = vec![0.0; n];
+    let mut lu: Option<Lu> = None;
+    let breakdown = |e: dense::Singular| RiccatiError::Breakdown {
+        what: "I + G H in the doubling step",
+        pivot_ratio: e.pivot_ratio,
+    };
     let mut change = f64::INFINITY;
     for k in 1..=max_steps {
-        let w = dense::add_diag(dense::mul(g.as_ref(), h.as_ref()).as_ref(), 1.0);
-        let lu = Lu::new(w.as_ref()).map_err(|e| RiccatiError::Breakdown {
-            what: "I + G H in the doubling step",
-            pivot_ratio: e.pivot_ratio,
-        })?;
-        let wa = lu.solve(a.as_ref());
-        let wg = lu.solve(g.as_ref());
-        let a_next = dense::mul(a.as_ref(), wa.as_ref());
-        let g_next = dense::symmetrize(
-            (&g + &dense::mul_nt(dense::mul(a.as_ref(), wg.as_ref()).as_ref(), a.as_ref()))
-                .as_ref(),
-        );
-        let dh = dense::mul_tn(a.as_ref(), dense::mul(h.as_ref(), wa.as_ref()).as_ref());
-        let h_next = dense::symmetrize((&h + &dh).as_ref());
-        if !dense::all_finite(h_next.as_ref()) || !dense::all_finite(a_next.as_ref()) {
+        dense::mul_into(&mut w, &g, h.as_ref());
+        for i in 0..n {
+            w[(i, i)] += 1.0;
+        }
+        let f: &Lu = match lu.as_mut() {
+            Some(f) => {
+                f.refactor(w.as_ref()).map_err(breakdown)?;
+                f
+            }
+            None => lu.insert(Lu::new(w.as_ref()).map_err(breakdown)?),
+        };
+        wa.copy_from(&a);
+        f.solve_in_place(&mut wa, &mut scratch);
+        wg.copy_from(&g);
+        f.solve_in_place(&mut wg, &mut scratch);
+        // A W^-1 A
+        dense::mul_into(&mut a_next, &a, wa.as_ref());
+        // G + (A W^-1 G) A'
+        dense::mul_into(&mut t1, &a, wg.as_ref());
+        dense::mul_into(&mut t2, &t1, a.transpose());
+        // H + A' (H W^-1 A)
+        dense::mul_into(&mut t1, &h, wa.as_ref());
+        dense::mul_tn_into(&mut wg, &a, &t1); // wg is free again: it holds dH
+        let mut dh2 = 0.0;
+        let mut h2 = 0.0;
+        for j in 0..n {
+            for i in 0..n {
+                let gij = 0.5 * ((g[(i, j)] + t2[(i, j)]) + (g[(j, i)] + t2[(j, i)]));
+                g_next[(i, j)] = gij;
+                let dij = 0.5 * (wg[(i, j)] + wg[(j, i)]);
+                let hij = 0.5 * ((h[(i, j)] + wg[(i, j)]) + (h[(j, i)] + wg[(j, i)]));
+                h_next[(i, j)] = hij;
+                dh2 += dij * dij;
+                h2 += hij * hij;
+            }
+        }
+        if !(dh2.is_finite() && h2.is_finite()) || !dense::all_finite(a_next.as_ref()) {
             return Err(RiccatiError::NoConvergence {
                 iterations: k,
                 change,
             });
         }
-        change = dense::fro(dh.as_ref()) / dense::fro(h_next.as_ref()).max(f64::MIN_POSITIVE);
-        (a, g, h) = (a_next, g_next, h_next);
+        change = dh2.sqrt() / h2.sqrt().max(f64::MIN_POSITIVE);
+        std::mem::swap(&mut a, &mut a_next);
+        std::mem::swap(&mut g, &mut g_next);
+        std::mem::swap(&mut h, &mut h_next);
         if change <= 1e-13 {
             return Ok((h, k));
         }
