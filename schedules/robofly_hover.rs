@@ -94,9 +94,12 @@ pub static SCHEDULE: gainsched_runtime::Schedule<f32, NX, NU, NS, NC> = gainsche
 const _: () = {
     assert!(gainsched_runtime::FORMAT_VERSION == 1, "generated for table format 1");
     assert!(AXIS_U.len() == NODES, "grid size");
-    let mut i = 1;
-    while i < AXIS_U.len() {
-        assert!(AXIS_U[i] > AXIS_U[i - 1], "breakpoints must be strictly increasing");
-        i += 1;
+    assert!(SCHEDULE.layout_ok(), "table lengths match the grid");
+    let mut rest: &[f32] = &AXIS_U;
+    while let [a, tail @ ..] = rest {
+        if let [b, ..] = tail {
+            assert!(* a < * b, "breakpoints must be strictly increasing");
+        }
+        rest = tail;
     }
 };

@@ -34,6 +34,11 @@ for spec in schedules/*.toml; do
     target/release/gainsched generate "$spec" --out schedules --check
 done
 
+step "firmware build step (build.rs generates the envelope) for thumbv7em-none-eabihf"
+cargo clippy --manifest-path examples/firmware-build/Cargo.toml --target thumbv7em-none-eabihf --release --target-dir target -- -D warnings
+cargo build --manifest-path examples/firmware-build/Cargo.toml --target thumbv7em-none-eabihf --release --target-dir target
+cargo test --manifest-path examples/firmware-build/Cargo.toml --target-dir target
+
 step "SciPy cross-check"
 bash tests/python/venv.sh
 target/py-venv/bin/python tests/python/check_scipy.py --bin target/release/gainsched

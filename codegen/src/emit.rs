@@ -146,12 +146,16 @@ pub fn module(spec: &Spec, grid: &GridResult) -> Result<String, EmitError> {
         }
         None => quote!(0.0f64),
     };
+    // slice patterns instead of indexing, so that firmware crates that deny
+    // `clippy::indexing_slicing` (as the runtime does) accept the file
     let axis_checks = axis_idents.iter().map(|id| {
         quote! {
-            let mut i = 1;
-            while i < #id.len() {
-                assert!(#id[i] > #id[i - 1], "breakpoints must be strictly increasing");
-                i += 1;
+            let mut rest: &[#ty] = &#id;
+            while let [a, tail @ ..] = rest {
+                if let [b, ..] = tail {
+                    assert!(*a < *b, "breakpoints must be strictly increasing");
+                }
+                rest = tail;
             }
         }
     });
@@ -213,6 +217,7 @@ pub fn module(spec: &Spec, grid: &GridResult) -> Result<String, EmitError> {
         const _: () = {
             assert!(gainsched_runtime::FORMAT_VERSION == 1, "generated for table format 1");
             assert!(#axis_product == NODES, "grid size");
+            assert!(SCHEDULE.layout_ok(), "table lengths match the grid");
             #(#axis_checks)*
         };
     };
