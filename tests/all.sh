@@ -14,6 +14,7 @@ rustup target add thumbv7em-none-eabihf
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
+cargo fmt --manifest-path examples/firmware-build/Cargo.toml -- --check
 
 step "cargo clippy --all-targets -D warnings"
 cargo clippy --workspace --all-targets -- -D warnings

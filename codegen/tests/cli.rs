@@ -251,3 +251,95 @@ fn bad_rate_is_rejected() {
         );
     }
 }
+
+fn schedules(name: &str) -> String {
+    format!("{}/../schedules/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn generate_writes_module_json_and_report() {
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("gen-ok");
+    let _ = std::fs::remove_dir_all(&out);
+    let json = out.join("points.json");
+    let o = gainsched(&[
+        "generate",
+        &schedules("robofly-hover.toml"),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = String::from_utf8(o.stdout).unwrap();
+    for key in [
+        "1 grid nodes",
+        "worst closed-loop eigenvalue",
+        "tables: 272 bytes",
+        "wrote ",
+    ] {
+        assert!(report.contains(key), "missing {key}: {report}");
+    }
+    let module = std::fs::read_to_string(out.join("robofly_hover.rs")).unwrap();
+    assert_eq!(
+        module,
+        std::fs::read_to_string(schedules("robofly_hover.rs")).unwrap(),
+        "CLI output equals the checked-in golden file"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let node = &v["nodes"][0];
+    for key in [
+        "scheduling_values",
+        "x_trim",
+        "u_trim",
+        "A",
+        "B",
+        "K",
+        "P",
+        "closed_loop_eigenvalues",
+        "trim_residual",
+    ] {
+        assert!(node.get(key).is_some(), "missing {key}");
+    }
+    // --check passes on what was just written and fails on a stale file
+    let ok = gainsched(&[
+        "generate",
+        &schedules("robofly-hover.toml"),
+        "--out",
+        out.to_str().unwrap(),
+        "--check",
+    ]);
+    assert!(ok.status.success());
+    std::fs::write(out.join("robofly_hover.rs"), "// stale\n").unwrap();
+    let e = one_line_failure(&gainsched(&[
+        "generate",
+        &schedules("robofly-hover.toml"),
+        "--out",
+        out.to_str().unwrap(),
+        "--check",
+    ]));
+    assert!(e.contains("robofly_hover.rs is out of date"), "{e}");
+}
+
+#[test]
+fn generate_bad_spec_is_one_located_line_and_writes_nothing() {
+    let spec = scratch(
+        "bad-spec.toml",
+        &std::fs::read_to_string(schedules("robofly-hover.toml"))
+            .unwrap()
+            .replace("[0.0]", "[1.0, 0.0]"),
+    );
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("gen-bad");
+    let _ = std::fs::remove_dir_all(&out);
+    let e = one_line_failure(&gainsched(&[
+        "generate",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    assert!(
+        e.contains("bad-spec.toml:19:15: axis 'u': breakpoints must be strictly increasing"),
+        "{e}"
+    );
+    assert!(!out.exists(), "nothing is written for a bad spec");
+}

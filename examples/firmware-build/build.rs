@@ -3,7 +3,10 @@
 //! script only when the spec changes.
 
 fn main() {
-    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/../../schedules/robofly-envelope.toml");
+    let spec = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../schedules/robofly-envelope.toml"
+    );
     if let Err(e) = gainsched_codegen::generate::build_rs(spec) {
         // one line, and the build stops
         eprintln!("gainsched: {e}");
