@@ -95,16 +95,23 @@ fn report(spec: &Spec, grid: &GridResult, table_bytes: usize) -> String {
             worst.lqr.stability_margin, worst.label
         );
     }
-    let tau = |m: f64| match grid.domain {
-        TimeDomain::Continuous => -1.0 / m,
-        TimeDomain::Discrete => -1.0 / (spec.rate_hz.unwrap_or(1.0) * m.ln()),
+    // time constant of a closed-loop eigenvalue: -1/Re(l), or -T/ln|l|
+    let tau = |&(re, im): &(f64, f64)| match grid.domain {
+        TimeDomain::Continuous => -1.0 / re,
+        TimeDomain::Discrete => -1.0 / (spec.rate_hz.unwrap_or(1.0) * re.hypot(im).ln()),
     };
-    let slow = grid
+    let taus = grid
         .nodes
         .iter()
-        .map(|n| tau(n.lqr.stability_margin))
-        .fold(0.0f64, f64::max);
-    let _ = writeln!(r, "slowest closed-loop time constant: {slow:.3} s");
+        .flat_map(|n| n.lqr.closed_loop_eigenvalues.iter().map(tau));
+    let (fast, slow) = taus.fold((f64::INFINITY, 0.0f64), |(lo, hi), t| {
+        (lo.min(t), hi.max(t))
+    });
+    let _ = writeln!(
+        r,
+        "closed-loop time constants over the grid: slowest {slow:.3} s, fastest {:.3} ms",
+        fast * 1e3
+    );
     if let Some(m) = grid
         .midpoints
         .iter()
