@@ -473,7 +473,7 @@ fn doubling(
                 h2 += hij * hij;
             }
         }
-        if !(dh2.is_finite() && h2.is_finite()) || !dense::all_finite(a_next.as_ref()) {
+        if !(dh2.is_finite() && h2.is_finite() && dense::all_finite(a_next.as_ref())) {
             return Err(RiccatiError::NoConvergence {
                 iterations: k,
                 change,

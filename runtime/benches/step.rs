@@ -1,0 +1,58 @@
+//! One control step on the host with the shipped RoboFly envelope tables
+//! (9 x 9 grid, 10 states, 3 inputs, 6 constraint rows).
+//!
+//! Run: `cargo bench -p gainsched-runtime --bench step`
+//!
+//! FLOPs per step inside the limits (counted from the code): bilinear
+//! weights 8; interpolation of K, x_trim, u_trim (43 values x 4 corners,
+//! 4 multiplies + 3 adds each) 301; the law (10 subtractions, 30 multiplies,
+//! 30 adds, 3 subtractions) 73; the feasibility test of the result (6 rows x
+//! 3 multiply-adds + compare) 42: about 420. A saturated step adds the
+//! active-set projection.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::hint::black_box;
+
+#[allow(dead_code)]
+mod envelope {
+    include!("../../schedules/robofly_envelope.rs");
+}
+
+fn bench(c: &mut Criterion) {
+    let sched = &envelope::SCHEDULE;
+    let mut g = c.benchmark_group("runtime");
+    let x_ref = [0.0f32; 10];
+    // 3 cm off at 0.2 m/s, 10 deg: interpolated, limits inactive
+    let mut x = [0.0f32; 10];
+    x[0] = 0.03;
+    x[3] = 0.2;
+    x[7] = 10f32.to_radians();
+    let mut u = [0.0f32; 3];
+    g.bench_function("control_step_inside_limits", |b| {
+        b.iter(|| {
+            let s = [black_box(x[3]), black_box(x[7])];
+            black_box(sched.control(&s, black_box(&x), &x_ref, &mut u))
+        })
+    });
+    // a 20 deg/s roll-rate error and 30 cm position error: saturates
+    let mut xs = x;
+    xs[0] = 0.3;
+    xs[8] = 5.0;
+    g.bench_function("control_step_saturated", |b| {
+        b.iter(|| {
+            let s = [black_box(xs[3]), black_box(xs[7])];
+            black_box(sched.control(&s, black_box(&xs), &x_ref, &mut u))
+        })
+    });
+    let (mut k, mut xt, mut ut) = ([[0.0f32; 10]; 3], [0.0f32; 10], [0.0f32; 3]);
+    g.bench_function("lookup_only", |b| {
+        b.iter(|| {
+            let s = [black_box(0.2f32), black_box(0.17f32)];
+            black_box(sched.lookup(&s, &mut k, &mut xt, &mut ut))
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
