@@ -34,10 +34,12 @@ fn bench(c: &mut Criterion) {
             black_box(sched.control(&s, black_box(&x), &x_ref, &mut u))
         })
     });
-    // a 20 deg/s roll-rate error and 30 cm position error: saturates
+    // a 100 rad/s roll-rate error: |dA| alone would exceed the 121 V of
+    // torque authority, so the projection is active
     let mut xs = x;
-    xs[0] = 0.3;
-    xs[8] = 5.0;
+    xs[8] = 100.0;
+    let st = sched.control(&[xs[3], xs[7]], &xs, &x_ref, &mut u);
+    assert!(st.contains(gainsched_runtime::Status::LIMITED), "{st:?}");
     g.bench_function("control_step_saturated", |b| {
         b.iter(|| {
             let s = [black_box(xs[3]), black_box(xs[7])];
