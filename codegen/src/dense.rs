@@ -187,6 +187,52 @@ pub fn from_rows(rows: &[&[f64]]) -> Mat<f64> {
     Mat::from_fn(n, m, |i, j| rows[i][j])
 }
 
+/// Kernels on square `n x n` column-major slices, for the hot loops where
+/// faer's per-access checks cost more than the arithmetic (`n = 10`). The
+/// order of operations is that of [`mul`], so results are bit-identical.
+pub mod sq {
+    /// `c = a * b`.
+    pub fn mul(n: usize, a: &[f64], b: &[f64], c: &mut [f64]) {
+        for (cj, bj) in c.chunks_exact_mut(n).zip(b.chunks_exact(n)) {
+            cj.fill(0.0);
+            let mut k = 0;
+            while k + 4 <= n {
+                let (b0, b1, b2, b3) = (bj[k], bj[k + 1], bj[k + 2], bj[k + 3]);
+                let a0 = &a[k * n..(k + 1) * n];
+                let a1 = &a[(k + 1) * n..(k + 2) * n];
+                let a2 = &a[(k + 2) * n..(k + 3) * n];
+                let a3 = &a[(k + 3) * n..(k + 4) * n];
+                let cj = &mut cj[..n];
+                for i in 0..n {
+                    let mut t = cj[i];
+                    t += a0[i] * b0;
+                    t += a1[i] * b1;
+                    t += a2[i] * b2;
+                    t += a3[i] * b3;
+                    cj[i] = t;
+                }
+                k += 4;
+            }
+            while k < n {
+                let bk = bj[k];
+                for (ci, x) in cj.iter_mut().zip(&a[k * n..(k + 1) * n]) {
+                    *ci += x * bk;
+                }
+                k += 1;
+            }
+        }
+    }
+
+    /// `out = a^T`.
+    pub fn transpose(n: usize, a: &[f64], out: &mut [f64]) {
+        for j in 0..n {
+            for i in 0..n {
+                out[i * n + j] = a[j * n + i];
+            }
+        }
+    }
+}
+
 /// The LU factorization failed: a pivot was exactly zero or not finite.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Singular {
@@ -277,6 +323,27 @@ impl Lu {
         // judge accuracy by residuals, not by this ratio.
         self.pivot_ratio = if n == 0 { 1.0 } else { pmin / pmax };
         Ok(())
+    }
+
+    /// Factorizes the `n x n` column-major matrix `a` into this
+    /// factorization's buffers.
+    pub fn refactor_raw(&mut self, a: &[f64]) -> Result<(), Singular> {
+        let n = self.n;
+        let m = faer::MatRef::from_column_major_slice(a, n, n);
+        self.refactor(m)
+    }
+
+    /// Overwrites the `n x m` column-major `x` with `A^-1 x`; `scratch` holds
+    /// one column.
+    pub fn solve_raw(&self, x: &mut [f64], scratch: &mut [f64]) {
+        for xj in x.chunks_exact_mut(self.n) {
+            for (i, s) in scratch.iter_mut().enumerate().take(self.n) {
+                *s = xj[self.perm[i]];
+            }
+            xj.copy_from_slice(&scratch[..self.n]);
+            self.forward(xj);
+            self.backward(xj);
+        }
     }
 
     /// Overwrites `x` with `A^-1 x` (column by column; `scratch` holds one

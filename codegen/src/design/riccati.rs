@@ -420,60 +420,64 @@ fn diagnose(pr: &RiccatiProblem<'_>, red: &Reduced) -> Option<RiccatiError> {
 /// and copying cost more than the arithmetic, and a gain schedule runs this
 /// loop at every grid node.
 fn doubling(
-    mut a: Mat<f64>,
-    mut g: Mat<f64>,
-    mut h: Mat<f64>,
+    a: Mat<f64>,
+    g: Mat<f64>,
+    h: Mat<f64>,
     max_steps: usize,
 ) -> Result<(Mat<f64>, usize), RiccatiError> {
+    use dense::sq;
     let n = a.nrows();
-    let z = || Mat::<f64>::zeros(n, n);
-    let (mut w, mut wa, mut wg, mut t1, mut t2) = (z(), z(), z(), z(), z());
+    let raw = |m: &Mat<f64>| -> Vec<f64> {
+        (0..n)
+            .flat_map(|j| (0..n).map(move |i| m[(i, j)]))
+            .collect()
+    };
+    let (mut a, mut g, mut h) = (raw(&a), raw(&g), raw(&h));
+    let z = || vec![0.0; n * n];
+    let (mut w, mut wa, mut wg, mut t1, mut t2, mut at) = (z(), z(), z(), z(), z(), z());
     let (mut a_next, mut g_next, mut h_next) = (z(), z(), z());
     let mut scratch = vec![0.0; n];
-    let mut lu: Option<Lu> = None;
-    let breakdown = |e: dense::Singular| RiccatiError::Breakdown {
-        what: "I + G H in the doubling step",
-        pivot_ratio: e.pivot_ratio,
-    };
+    let mut lu =
+        Lu::new(Mat::<f64>::identity(n, n).as_ref()).map_err(|e| RiccatiError::Breakdown {
+            what: "I + G H in the doubling step",
+            pivot_ratio: e.pivot_ratio,
+        })?;
     let mut change = f64::INFINITY;
     for k in 1..=max_steps {
-        dense::mul_into(&mut w, &g, h.as_ref());
+        sq::mul(n, &g, &h, &mut w);
         for i in 0..n {
-            w[(i, i)] += 1.0;
+            w[i * n + i] += 1.0;
         }
-        let f: &Lu = match lu.as_mut() {
-            Some(f) => {
-                f.refactor(w.as_ref()).map_err(breakdown)?;
-                f
-            }
-            None => lu.insert(Lu::new(w.as_ref()).map_err(breakdown)?),
-        };
-        wa.copy_from(&a);
-        f.solve_in_place(&mut wa, &mut scratch);
-        wg.copy_from(&g);
-        f.solve_in_place(&mut wg, &mut scratch);
+        lu.refactor_raw(&w).map_err(|e| RiccatiError::Breakdown {
+            what: "I + G H in the doubling step",
+            pivot_ratio: e.pivot_ratio,
+        })?;
+        wa.copy_from_slice(&a);
+        lu.solve_raw(&mut wa, &mut scratch);
+        wg.copy_from_slice(&g);
+        lu.solve_raw(&mut wg, &mut scratch);
         // A W^-1 A
-        dense::mul_into(&mut a_next, &a, wa.as_ref());
+        sq::mul(n, &a, &wa, &mut a_next);
         // G + (A W^-1 G) A'
-        dense::mul_into(&mut t1, &a, wg.as_ref());
-        dense::mul_into(&mut t2, &t1, a.transpose());
-        // H + A' (H W^-1 A)
-        dense::mul_into(&mut t1, &h, wa.as_ref());
-        dense::mul_tn_into(&mut wg, &a, &t1); // wg is free again: it holds dH
-        let mut dh2 = 0.0;
-        let mut h2 = 0.0;
+        sq::transpose(n, &a, &mut at);
+        sq::mul(n, &a, &wg, &mut t1);
+        sq::mul(n, &t1, &at, &mut t2);
+        // H + A' (H W^-1 A); wg is free again and holds dH
+        sq::mul(n, &h, &wa, &mut t1);
+        sq::mul(n, &at, &t1, &mut wg);
+        let (mut dh2, mut h2) = (0.0, 0.0);
         for j in 0..n {
             for i in 0..n {
-                let gij = 0.5 * ((g[(i, j)] + t2[(i, j)]) + (g[(j, i)] + t2[(j, i)]));
-                g_next[(i, j)] = gij;
-                let dij = 0.5 * (wg[(i, j)] + wg[(j, i)]);
-                let hij = 0.5 * ((h[(i, j)] + wg[(i, j)]) + (h[(j, i)] + wg[(j, i)]));
-                h_next[(i, j)] = hij;
+                let (ij, ji) = (j * n + i, i * n + j);
+                g_next[ij] = 0.5 * ((g[ij] + t2[ij]) + (g[ji] + t2[ji]));
+                let dij = 0.5 * (wg[ij] + wg[ji]);
+                let hij = 0.5 * ((h[ij] + wg[ij]) + (h[ji] + wg[ji]));
+                h_next[ij] = hij;
                 dh2 += dij * dij;
                 h2 += hij * hij;
             }
         }
-        if !(dh2.is_finite() && h2.is_finite() && dense::all_finite(a_next.as_ref())) {
+        if !(dh2.is_finite() && h2.is_finite() && a_next.iter().all(|v| v.is_finite())) {
             return Err(RiccatiError::NoConvergence {
                 iterations: k,
                 change,
@@ -484,7 +488,7 @@ fn doubling(
         std::mem::swap(&mut g, &mut g_next);
         std::mem::swap(&mut h, &mut h_next);
         if change <= 1e-13 {
-            return Ok((h, k));
+            return Ok((Mat::from_fn(n, n, |i, j| h[j * n + i]), k));
         }
     }
     Err(RiccatiError::NoConvergence {
