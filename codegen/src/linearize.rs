@@ -60,8 +60,27 @@ pub fn zoh(
     Ok((ad, bd))
 }
 
-/// Pade(13) coefficients (Higham 2005, "The scaling and squaring method for
-/// the matrix exponential revisited", Table 2.2 / Algorithm 2.3).
+/// Pade coefficients `b_0..b_m` for `m = 3, 5, 7, 9, 13` and the largest
+/// 1-norm `theta_m` for which the [m/m] approximant reaches unit roundoff
+/// without scaling (Higham 2005, "The scaling and squaring method for the
+/// matrix exponential revisited", Table 2.3 and Algorithm 2.3).
+const PADE3: [f64; 4] = [120.0, 60.0, 12.0, 1.0];
+const PADE5: [f64; 6] = [30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0];
+const PADE7: [f64; 8] = [
+    17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0, 56.0, 1.0,
+];
+const PADE9: [f64; 10] = [
+    17643225600.0,
+    8821612800.0,
+    2075673600.0,
+    302702400.0,
+    30270240.0,
+    2162160.0,
+    110880.0,
+    3960.0,
+    90.0,
+    1.0,
+];
 const PADE13: [f64; 14] = [
     64764752532480000.0,
     32382376266240000.0,
@@ -78,15 +97,48 @@ const PADE13: [f64; 14] = [
     182.0,
     1.0,
 ];
-/// Largest 1-norm for which Pade(13) without scaling reaches unit roundoff.
+const THETA: [(f64, &[f64]); 4] = [
+    (1.495585217958292e-2, &PADE3),
+    (2.53939833006323e-1, &PADE5),
+    (9.504178996162932e-1, &PADE7),
+    (2.097847961257068e0, &PADE9),
+];
 const THETA13: f64 = 5.371920351148152;
 
-/// Matrix exponential by scaling and squaring with the [13/13] Pade
-/// approximant (Higham 2005): `exp(M) = r13(M / 2^s)^(2^s)` with
-/// `s = max(0, ceil(log2(|M|_1 / theta13)))`.
+/// Matrix exponential by Higham's (2005) scaling and squaring: the lowest
+/// Pade degree `m` in {3, 5, 7, 9} with `|M|_1 <= theta_m` (no scaling), else
+/// the [13/13] approximant of `M / 2^s` with `s = max(0, ceil(log2(|M|_1 /
+/// theta13)))`, squared `s` times. Every degree reaches unit roundoff in
+/// backward error; low degrees just cost fewer products (at a 1 kHz rate the
+/// augmented RoboFly matrix needs degree 5: three products instead of six).
 pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>, DiscretizeError> {
     let n = m.nrows();
     let norm = dense::norm1(m);
+    let id = Mat::<f64>::identity(n, n);
+    let solve = |u: Mat<f64>, v: Mat<f64>| -> Result<Mat<f64>, DiscretizeError> {
+        let p = &v + &u;
+        let q = &v - &u;
+        let lu = Lu::new(q.as_ref()).map_err(|_| DiscretizeError::Singular)?;
+        Ok(lu.solve(p.as_ref()))
+    };
+    if let Some((_, b)) = THETA.iter().find(|(theta, _)| norm <= *theta) {
+        // powers A^2, A^4, ...; U = A sum_odd b_k A^(k-1), V = sum_even b_k A^k
+        let a = m.to_owned();
+        let mut powers = vec![id.clone()];
+        let a2 = dense::mul(a.as_ref(), a.as_ref());
+        for k in 1..b.len() / 2 {
+            let next = dense::mul(powers[k - 1].as_ref(), a2.as_ref());
+            powers.push(next);
+        }
+        let mut u_even = Mat::<f64>::zeros(n, n);
+        let mut v = Mat::<f64>::zeros(n, n);
+        for (k, pk) in powers.iter().enumerate() {
+            u_even = dense::axpy(u_even.as_ref(), b[2 * k + 1], pk.as_ref());
+            v = dense::axpy(v.as_ref(), b[2 * k], pk.as_ref());
+        }
+        let u = dense::mul(a.as_ref(), u_even.as_ref());
+        return solve(u, v);
+    }
     let s = if norm > THETA13 {
         (norm / THETA13).log2().ceil() as i32
     } else {
@@ -96,7 +148,6 @@ pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>, DiscretizeError> {
     let a2 = dense::mul(a.as_ref(), a.as_ref());
     let a4 = dense::mul(a2.as_ref(), a2.as_ref());
     let a6 = dense::mul(a4.as_ref(), a2.as_ref());
-    let id = Mat::<f64>::identity(n, n);
     let b = &PADE13;
     let lin = |c6: f64, c4: f64, c2: f64, c0: f64| -> Mat<f64> {
         Mat::from_fn(n, n, |i, j| {
@@ -110,10 +161,7 @@ pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>, DiscretizeError> {
     // V = A6 (b12 A6 + b10 A4 + b8 A2) + b6 A6 + b4 A4 + b2 A2 + b0 I
     let v_inner = dense::mul(a6.as_ref(), lin(b[12], b[10], b[8], 0.0).as_ref());
     let v = &v_inner + &lin(b[6], b[4], b[2], b[0]);
-    let p = &v + &u;
-    let q = &v - &u;
-    let lu = Lu::new(q.as_ref()).map_err(|_| DiscretizeError::Singular)?;
-    let mut r = lu.solve(p.as_ref());
+    let mut r = solve(u, v)?;
     for _ in 0..s {
         r = dense::mul(r.as_ref(), r.as_ref());
     }
@@ -170,6 +218,17 @@ mod tests {
         let e = expm(from_rows(&[&[0.0, w], &[-w, 0.0]]).as_ref()).unwrap();
         let want = from_rows(&[&[w.cos(), w.sin()], &[-w.sin(), w.cos()]]);
         assert!(dense::fro((&e - &want).as_ref()) < 1e-12);
+    }
+
+    #[test]
+    fn every_pade_degree_matches_the_rotation_closed_form() {
+        // |M|_1 = w picks degree 3, 5, 7, 9 and 13 (with and without scaling)
+        for w in [0.01, 0.2, 0.9, 2.0, 5.0, 40.0] {
+            let e = expm(from_rows(&[&[0.0, w], &[-w, 0.0]]).as_ref()).unwrap();
+            let want = from_rows(&[&[w.cos(), w.sin()], &[-w.sin(), w.cos()]]);
+            let err = dense::fro((&e - &want).as_ref());
+            assert!(err < 1e-15 * (1.0 + w * w), "w = {w}: error {err:.3e}");
+        }
     }
 
     #[test]

@@ -12,7 +12,7 @@
 //! theta` that no input can cancel, and the caller should see it.
 
 use crate::dense::{self, Lu};
-use crate::model::{derivative, jacobians, Dynamics};
+use crate::model::{derivative, jacobian_columns, Dynamics};
 use faer::Mat;
 use std::collections::BTreeMap;
 
@@ -228,13 +228,20 @@ pub fn trim<M: Dynamics + ?Sized>(
     let mut lambda = 1e-6;
     let mut iterations = 0;
     let nf = free.len();
-    // Once within tolerance, up to two more steps polish the point to
-    // rounding level (a Newton step from there costs nothing and the trim
-    // feeds every later stage).
+    let free_cols: Vec<usize> = free
+        .iter()
+        .map(|v| match *v {
+            Var::State(i) => i,
+            Var::Input(i) => n + i,
+        })
+        .collect();
+    // Once within tolerance, one more step polishes the point to rounding
+    // level (from there a Newton step converges at once, and the trim feeds
+    // every later stage).
     let mut polish = 0;
     loop {
         if inf(&r) <= spec.tolerance {
-            if polish == 2 || inf(&r) == 0.0 {
+            if polish == 1 || inf(&r) == 0.0 {
                 break;
             }
             polish += 1;
@@ -243,11 +250,8 @@ pub fn trim<M: Dynamics + ?Sized>(
             break;
         }
         iterations += 1;
-        let (a, b) = jacobians(model, &x, &u);
-        let j = Mat::from_fn(targets.len(), nf, |ri, cj| match free[cj] {
-            Var::State(k) => a[(targets[ri], k)],
-            Var::Input(k) => b[(targets[ri], k)],
-        });
+        let cols = jacobian_columns(model, &x, &u, &free_cols);
+        let j = Mat::from_fn(targets.len(), nf, |ri, cj| cols[(targets[ri], cj)]);
         let jtj = dense::mul_tn(j.as_ref(), j.as_ref());
         let rv = Mat::from_fn(r.len(), 1, |i, _| r[i]);
         let jtr = dense::mul_tn(j.as_ref(), rv.as_ref());
