@@ -139,3 +139,56 @@ fn failing_points_are_all_listed() {
     );
     assert!(e.contains("violates the input constraint A <= 100"), "{e}");
 }
+
+/// A scalar linear plant given per grid node: `x+ = 1.5 x + b u` with `b = +1`
+/// at one node and `b = -1` at the other. Each node is stabilizable, but at
+/// the cell midpoint the interpolated plant has `b = 0`: no gain stabilizes
+/// it, and the frozen-parameter check must say where.
+const SIGN_FLIP: &str = r#"
+name = "sign_flip"
+rate = 100.0
+[model]
+kind = "linear"
+points = [{ A = [[0.4054651081081644]], B = [[1.0]] }, { A = [[0.4054651081081644]], B = [[-1.0]] }]
+[weights]
+state_units = "si"
+input_units = "si"
+Q = [[1.0]]
+R = { bryson = [2.0] }
+[[axes]]
+variable = "u0"
+breakpoints = [-1.0, 1.0]
+[output]
+precision = "f64"
+"#;
+
+#[test]
+fn unstable_interpolated_midpoint_is_reported_with_its_location() {
+    let s = Spec::parse(Path::new("flip.toml"), SIGN_FLIP).unwrap();
+    let e = generate(&s).expect_err("midpoint is unstable").to_string();
+    assert!(e.starts_with("flip.toml: 1 grid point(s) failed"), "{e}");
+    assert!(
+        e.contains("at midpoint u0=0: the loop closed with the interpolated gain is unstable"),
+        "{e}"
+    );
+}
+
+#[test]
+fn linear_points_and_f64_tables() {
+    // the same plant without the sign flip generates, in f64
+    let text = SIGN_FLIP.replace("B = [[-1.0]]", "B = [[2.0]]");
+    let s = Spec::parse(Path::new("lin.toml"), &text).unwrap();
+    let g = generate(&s).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(g.grid.nodes.len(), 2);
+    // node 1 uses its own B: the ZOH of x' = a x + 2 u at 100 Hz, closed form
+    let a = 0.4054651081081644f64;
+    let bd = (a / 100.0).exp_m1() * 2.0 / a; // expm1: no cancellation
+    let got = g.grid.nodes[1].design_b[(0, 0)];
+    assert!((got - bd).abs() < 1e-15 * bd, "{got} vs {bd}");
+    assert!(
+        g.source.contains("Schedule<f64, NX, NU, NS, NC>"),
+        "f64 tables"
+    );
+    assert!(g.source.contains("f64"));
+    assert!(!g.source.contains("f32"));
+}
