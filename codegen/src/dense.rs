@@ -191,7 +191,10 @@ pub fn from_rows(rows: &[&[f64]]) -> Mat<f64> {
 /// faer's per-access checks cost more than the arithmetic (`n = 10`). The
 /// order of operations is that of [`mul`], so results are bit-identical.
 pub mod sq {
-    /// `c = a * b`.
+    /// `c = a * b`. Always inlined: called with a constant `n` (see
+    /// `Size` in the Riccati solver) the compiler unrolls and vectorizes it
+    /// without changing the order of the operations.
+    #[inline(always)]
     pub fn mul(n: usize, a: &[f64], b: &[f64], c: &mut [f64]) {
         for (cj, bj) in c.chunks_exact_mut(n).zip(b.chunks_exact(n)) {
             cj.fill(0.0);
@@ -223,6 +226,41 @@ pub mod sq {
         }
     }
 
+    /// [`mul`] for a size known at compile time, on arrays so that the
+    /// compiler unrolls and vectorizes it: the same operations in the same
+    /// order, so the same bits.
+    pub fn mul_fixed<const N: usize>(a: &[f64], b: &[f64], c: &mut [f64]) {
+        let (Some(a), Some(b)) = (a.as_chunks::<N>().0.get(..N), b.as_chunks::<N>().0.get(..N))
+        else {
+            return mul(N, a, b, c);
+        };
+        let Some(c) = c.as_chunks_mut::<N>().0.get_mut(..N) else {
+            return;
+        };
+        for (cj, bj) in c.iter_mut().zip(b) {
+            let mut acc = [0.0f64; N];
+            let mut k = 0;
+            while k + 4 <= N {
+                for i in 0..N {
+                    let mut t = acc[i];
+                    t += a[k][i] * bj[k];
+                    t += a[k + 1][i] * bj[k + 1];
+                    t += a[k + 2][i] * bj[k + 2];
+                    t += a[k + 3][i] * bj[k + 3];
+                    acc[i] = t;
+                }
+                k += 4;
+            }
+            while k < N {
+                for i in 0..N {
+                    acc[i] += a[k][i] * bj[k];
+                }
+                k += 1;
+            }
+            *cj = acc;
+        }
+    }
+
     /// `out = a^T`.
     pub fn transpose(n: usize, a: &[f64], out: &mut [f64]) {
         for j in 0..n {
@@ -232,6 +270,79 @@ pub mod sq {
         }
     }
 }
+
+/// A matrix dimension, known at compile time ([`Fixed`]) or not ([`Dyn`]).
+///
+/// The design loops are written once, generic over `Size`; `by_size!`
+/// picks a [`Fixed`] instance for `n <= 16`, whose kernels work on arrays
+/// that the compiler unrolls and vectorizes, and [`Dyn`] otherwise. Both
+/// perform the same operations in the same order, so the result does not
+/// depend on which instance ran.
+pub trait Size: Copy {
+    /// The dimension.
+    fn get(self) -> usize;
+    /// `c = a * b` (square, column-major).
+    fn mul(self, a: &[f64], b: &[f64], c: &mut [f64]);
+    /// `x <- A^-1 x` with the factorization of `A`.
+    fn solve(self, lu: &Lu, x: &mut [f64], scratch: &mut [f64]);
+}
+/// A dimension known at compile time.
+#[derive(Clone, Copy)]
+pub struct Fixed<const N: usize>;
+impl<const N: usize> Size for Fixed<N> {
+    #[inline(always)]
+    fn get(self) -> usize {
+        N
+    }
+    fn mul(self, a: &[f64], b: &[f64], c: &mut [f64]) {
+        sq::mul_fixed::<N>(a, b, c);
+    }
+    fn solve(self, lu: &Lu, x: &mut [f64], _scratch: &mut [f64]) {
+        lu.solve_fixed::<N>(x);
+    }
+}
+/// A dimension known at run time.
+#[derive(Clone, Copy)]
+pub struct Dyn(pub usize);
+impl Size for Dyn {
+    #[inline(always)]
+    fn get(self) -> usize {
+        self.0
+    }
+    fn mul(self, a: &[f64], b: &[f64], c: &mut [f64]) {
+        sq::mul(self.0, a, b, c);
+    }
+    fn solve(self, lu: &Lu, x: &mut [f64], scratch: &mut [f64]) {
+        lu.solve_raw(self.0, x, scratch);
+    }
+}
+
+/// Calls `f(size, args...)` with a [`Fixed`] size for `n <= 16`, else [`Dyn`].
+macro_rules! by_size {
+    ($n:expr, $f:ident($($arg:expr),* $(,)?)) => {{
+        use $crate::dense::{Dyn, Fixed};
+        match $n {
+            1 => $f(Fixed::<1>, $($arg),*),
+            2 => $f(Fixed::<2>, $($arg),*),
+            3 => $f(Fixed::<3>, $($arg),*),
+            4 => $f(Fixed::<4>, $($arg),*),
+            5 => $f(Fixed::<5>, $($arg),*),
+            6 => $f(Fixed::<6>, $($arg),*),
+            7 => $f(Fixed::<7>, $($arg),*),
+            8 => $f(Fixed::<8>, $($arg),*),
+            9 => $f(Fixed::<9>, $($arg),*),
+            10 => $f(Fixed::<10>, $($arg),*),
+            11 => $f(Fixed::<11>, $($arg),*),
+            12 => $f(Fixed::<12>, $($arg),*),
+            13 => $f(Fixed::<13>, $($arg),*),
+            14 => $f(Fixed::<14>, $($arg),*),
+            15 => $f(Fixed::<15>, $($arg),*),
+            16 => $f(Fixed::<16>, $($arg),*),
+            n => $f(Dyn(n), $($arg),*),
+        }
+    }};
+}
+pub(crate) use by_size;
 
 /// The LU factorization failed: a pivot was exactly zero or not finite.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -334,15 +445,50 @@ impl Lu {
     }
 
     /// Overwrites the `n x m` column-major `x` with `A^-1 x`; `scratch` holds
-    /// one column.
-    pub fn solve_raw(&self, x: &mut [f64], scratch: &mut [f64]) {
-        for xj in x.chunks_exact_mut(self.n) {
-            for (i, s) in scratch.iter_mut().enumerate().take(self.n) {
+    /// one column. `n` must be this factorization's size; passing it as a
+    /// constant lets the inlined substitutions unroll.
+    #[inline(always)]
+    pub fn solve_raw(&self, n: usize, x: &mut [f64], scratch: &mut [f64]) {
+        assert_eq!(n, self.n, "Lu::solve_raw: size");
+        for xj in x.chunks_exact_mut(n) {
+            for (i, s) in scratch.iter_mut().enumerate().take(n) {
                 *s = xj[self.perm[i]];
             }
-            xj.copy_from_slice(&scratch[..self.n]);
-            self.forward(xj);
-            self.backward(xj);
+            xj.copy_from_slice(&scratch[..n]);
+            forward(n, &self.lu, xj);
+            backward(n, &self.lu, xj);
+        }
+    }
+
+    /// [`Lu::solve_raw`] for a size known at compile time: the textbook
+    /// substitution order (which the blocked loops reproduce exactly), on
+    /// arrays, so the compiler unrolls it. Same bits as `solve_raw`.
+    pub fn solve_fixed<const N: usize>(&self, x: &mut [f64]) {
+        let Some(lu) = self.lu.as_chunks::<N>().0.get(..N) else {
+            return;
+        };
+        if self.n != N {
+            return;
+        }
+        for xj in x.as_chunks_mut::<N>().0 {
+            let mut y = [0.0f64; N];
+            for (yi, &p) in y.iter_mut().zip(&self.perm) {
+                *yi = xj[p];
+            }
+            for k in 0..N {
+                let v = y[k];
+                for i in k + 1..N {
+                    y[i] -= lu[k][i] * v;
+                }
+            }
+            for k in (0..N).rev() {
+                y[k] /= lu[k][k];
+                let v = y[k];
+                for i in 0..k {
+                    y[i] -= lu[k][i] * v;
+                }
+            }
+            *xj = y;
         }
     }
 
@@ -387,86 +533,12 @@ impl Lu {
 
     /// `x <- L^-1 x` (unit lower triangular).
     fn forward(&self, x: &mut [f64]) {
-        let n = self.n;
-        let mut k = 0;
-        while k + 4 <= n {
-            let (c0, c1, c2, c3) = (
-                self.col(k),
-                self.col(k + 1),
-                self.col(k + 2),
-                self.col(k + 3),
-            );
-            // the 4x4 diagonal block, in order
-            x[k + 1] -= c0[k + 1] * x[k];
-            x[k + 2] -= c0[k + 2] * x[k];
-            x[k + 3] -= c0[k + 3] * x[k];
-            x[k + 2] -= c1[k + 2] * x[k + 1];
-            x[k + 3] -= c1[k + 3] * x[k + 1];
-            x[k + 3] -= c2[k + 3] * x[k + 2];
-            let (v0, v1, v2, v3) = (x[k], x[k + 1], x[k + 2], x[k + 3]);
-            for i in k + 4..n {
-                let mut t = x[i];
-                t -= c0[i] * v0;
-                t -= c1[i] * v1;
-                t -= c2[i] * v2;
-                t -= c3[i] * v3;
-                x[i] = t;
-            }
-            k += 4;
-        }
-        while k < n {
-            let v = x[k];
-            for (xi, l) in x[k + 1..].iter_mut().zip(&self.col(k)[k + 1..]) {
-                *xi -= l * v;
-            }
-            k += 1;
-        }
+        forward(self.n, &self.lu, x);
     }
 
     /// `x <- U^-1 x`.
     fn backward(&self, x: &mut [f64]) {
-        let n = self.n;
-        let mut k = n;
-        while k >= 4 {
-            // columns k-1, k-2, k-3, k-4, in that order
-            let (c0, c1, c2, c3) = (
-                self.col(k - 1),
-                self.col(k - 2),
-                self.col(k - 3),
-                self.col(k - 4),
-            );
-            x[k - 1] /= c0[k - 1];
-            let v0 = x[k - 1];
-            x[k - 2] -= c0[k - 2] * v0;
-            x[k - 3] -= c0[k - 3] * v0;
-            x[k - 4] -= c0[k - 4] * v0;
-            x[k - 2] /= c1[k - 2];
-            let v1 = x[k - 2];
-            x[k - 3] -= c1[k - 3] * v1;
-            x[k - 4] -= c1[k - 4] * v1;
-            x[k - 3] /= c2[k - 3];
-            let v2 = x[k - 3];
-            x[k - 4] -= c2[k - 4] * v2;
-            x[k - 4] /= c3[k - 4];
-            let v3 = x[k - 4];
-            for i in 0..k - 4 {
-                let mut t = x[i];
-                t -= c0[i] * v0;
-                t -= c1[i] * v1;
-                t -= c2[i] * v2;
-                t -= c3[i] * v3;
-                x[i] = t;
-            }
-            k -= 4;
-        }
-        while k > 0 {
-            k -= 1;
-            x[k] /= self.col(k)[k];
-            let v = x[k];
-            for (xi, u) in x[..k].iter_mut().zip(&self.col(k)[..k]) {
-                *xi -= u * v;
-            }
-        }
+        backward(self.n, &self.lu, x);
     }
 
     /// Solves `A^T X = B`.
@@ -505,6 +577,82 @@ impl Lu {
     /// `A^{-1}`.
     pub fn inverse(&self) -> Mat<f64> {
         self.solve(Mat::<f64>::identity(self.n, self.n).as_ref())
+    }
+}
+
+/// `x <- L^-1 x` (unit lower triangular).
+#[inline(always)]
+fn forward(n: usize, lu: &[f64], x: &mut [f64]) {
+    let col = |k: usize| &lu[k * n..(k + 1) * n];
+    let mut k = 0;
+    while k + 4 <= n {
+        let (c0, c1, c2, c3) = (col(k), col(k + 1), col(k + 2), col(k + 3));
+        // the 4x4 diagonal block, in order
+        x[k + 1] -= c0[k + 1] * x[k];
+        x[k + 2] -= c0[k + 2] * x[k];
+        x[k + 3] -= c0[k + 3] * x[k];
+        x[k + 2] -= c1[k + 2] * x[k + 1];
+        x[k + 3] -= c1[k + 3] * x[k + 1];
+        x[k + 3] -= c2[k + 3] * x[k + 2];
+        let (v0, v1, v2, v3) = (x[k], x[k + 1], x[k + 2], x[k + 3]);
+        for i in k + 4..n {
+            let mut t = x[i];
+            t -= c0[i] * v0;
+            t -= c1[i] * v1;
+            t -= c2[i] * v2;
+            t -= c3[i] * v3;
+            x[i] = t;
+        }
+        k += 4;
+    }
+    while k < n {
+        let v = x[k];
+        for (xi, l) in x[k + 1..].iter_mut().zip(&col(k)[k + 1..]) {
+            *xi -= l * v;
+        }
+        k += 1;
+    }
+}
+
+/// `x <- U^-1 x`.
+#[inline(always)]
+fn backward(n: usize, lu: &[f64], x: &mut [f64]) {
+    let col = |k: usize| &lu[k * n..(k + 1) * n];
+    let mut k = n;
+    while k >= 4 {
+        // columns k-1, k-2, k-3, k-4, in that order
+        let (c0, c1, c2, c3) = (col(k - 1), col(k - 2), col(k - 3), col(k - 4));
+        x[k - 1] /= c0[k - 1];
+        let v0 = x[k - 1];
+        x[k - 2] -= c0[k - 2] * v0;
+        x[k - 3] -= c0[k - 3] * v0;
+        x[k - 4] -= c0[k - 4] * v0;
+        x[k - 2] /= c1[k - 2];
+        let v1 = x[k - 2];
+        x[k - 3] -= c1[k - 3] * v1;
+        x[k - 4] -= c1[k - 4] * v1;
+        x[k - 3] /= c2[k - 3];
+        let v2 = x[k - 3];
+        x[k - 4] -= c2[k - 4] * v2;
+        x[k - 4] /= c3[k - 4];
+        let v3 = x[k - 4];
+        for i in 0..k - 4 {
+            let mut t = x[i];
+            t -= c0[i] * v0;
+            t -= c1[i] * v1;
+            t -= c2[i] * v2;
+            t -= c3[i] * v3;
+            x[i] = t;
+        }
+        k -= 4;
+    }
+    while k > 0 {
+        k -= 1;
+        x[k] /= col(k)[k];
+        let v = x[k];
+        for (xi, u) in x[..k].iter_mut().zip(&col(k)[..k]) {
+            *xi -= u * v;
+        }
     }
 }
 

@@ -113,57 +113,93 @@ const THETA13: f64 = 5.371920351148152;
 /// augmented RoboFly matrix needs degree 5: three products instead of six).
 pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>, DiscretizeError> {
     let n = m.nrows();
-    let norm = dense::norm1(m);
-    let id = Mat::<f64>::identity(n, n);
-    let solve = |u: Mat<f64>, v: Mat<f64>| -> Result<Mat<f64>, DiscretizeError> {
-        let p = &v + &u;
-        let q = &v - &u;
-        let lu = Lu::new(q.as_ref()).map_err(|_| DiscretizeError::Singular)?;
-        Ok(lu.solve(p.as_ref()))
+    let raw: Vec<f64> = (0..n)
+        .flat_map(|j| (0..n).map(move |i| m[(i, j)]))
+        .collect();
+    let r = dense::by_size!(n, expm_sized(&raw))?;
+    Ok(Mat::from_fn(n, n, |i, j| r[j * n + i]))
+}
+
+/// [`expm`] on a column-major buffer, for a dimension `size` (see
+/// [`dense::Size`]: small sizes run unrolled kernels, same arithmetic).
+fn expm_sized<S: dense::Size>(size: S, m: &[f64]) -> Result<Vec<f64>, DiscretizeError> {
+    let n = size.get();
+    let norm = m
+        .chunks_exact(n.max(1))
+        .map(|c| c.iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let mut id = vec![0.0; n * n];
+    for i in 0..n {
+        id[i * n + i] = 1.0;
+    }
+    let mul = |a: &[f64], b: &[f64]| {
+        let mut c = vec![0.0; n * n];
+        size.mul(a, b, &mut c);
+        c
+    };
+    let rational = |u: Vec<f64>, v: Vec<f64>| -> Result<Vec<f64>, DiscretizeError> {
+        let p: Vec<f64> = v.iter().zip(&u).map(|(v, u)| v + u).collect();
+        let q: Vec<f64> = v.iter().zip(&u).map(|(v, u)| v - u).collect();
+        let lu = Lu::new(MatRef::from_column_major_slice(&q, n, n))
+            .map_err(|_| DiscretizeError::Singular)?;
+        let mut x = p;
+        let mut scratch = vec![0.0; n];
+        size.solve(&lu, &mut x, &mut scratch);
+        Ok(x)
     };
     if let Some((_, b)) = THETA.iter().find(|(theta, _)| norm <= *theta) {
-        // powers A^2, A^4, ...; U = A sum_odd b_k A^(k-1), V = sum_even b_k A^k
-        let a = m.to_owned();
-        let mut powers = vec![id.clone()];
-        let a2 = dense::mul(a.as_ref(), a.as_ref());
+        // powers I, A^2, A^4, ...; U = A sum_odd b_k A^(k-1), V = sum_even b_k A^k
+        let a2 = mul(m, m);
+        let mut powers = vec![id];
         for k in 1..b.len() / 2 {
-            let next = dense::mul(powers[k - 1].as_ref(), a2.as_ref());
+            let next = mul(&powers[k - 1], &a2);
             powers.push(next);
         }
-        let mut u_even = Mat::<f64>::zeros(n, n);
-        let mut v = Mat::<f64>::zeros(n, n);
+        let mut u_even = vec![0.0; n * n];
+        let mut v = vec![0.0; n * n];
         for (k, pk) in powers.iter().enumerate() {
-            u_even = dense::axpy(u_even.as_ref(), b[2 * k + 1], pk.as_ref());
-            v = dense::axpy(v.as_ref(), b[2 * k], pk.as_ref());
+            for ((ue, ve), x) in u_even.iter_mut().zip(v.iter_mut()).zip(pk) {
+                *ue += b[2 * k + 1] * x;
+                *ve += b[2 * k] * x;
+            }
         }
-        let u = dense::mul(a.as_ref(), u_even.as_ref());
-        return solve(u, v);
+        let u = mul(m, &u_even);
+        return rational(u, v);
     }
     let s = if norm > THETA13 {
         (norm / THETA13).log2().ceil() as i32
     } else {
         0
     };
-    let a = dense::scale(m, 0.5f64.powi(s));
-    let a2 = dense::mul(a.as_ref(), a.as_ref());
-    let a4 = dense::mul(a2.as_ref(), a2.as_ref());
-    let a6 = dense::mul(a4.as_ref(), a2.as_ref());
+    let scale = 0.5f64.powi(s);
+    let a: Vec<f64> = m.iter().map(|v| scale * v).collect();
+    let a2 = mul(&a, &a);
+    let a4 = mul(&a2, &a2);
+    let a6 = mul(&a4, &a2);
     let b = &PADE13;
-    let lin = |c6: f64, c4: f64, c2: f64, c0: f64| -> Mat<f64> {
-        Mat::from_fn(n, n, |i, j| {
-            c6 * a6[(i, j)] + c4 * a4[(i, j)] + c2 * a2[(i, j)] + c0 * id[(i, j)]
-        })
+    let lin = |c6: f64, c4: f64, c2: f64, c0: f64| -> Vec<f64> {
+        (0..n * n)
+            .map(|e| c6 * a6[e] + c4 * a4[e] + c2 * a2[e] + c0 * id[e])
+            .collect()
     };
     // U = A [A6 (b13 A6 + b11 A4 + b9 A2) + b7 A6 + b5 A4 + b3 A2 + b1 I]
-    let u_inner = dense::mul(a6.as_ref(), lin(b[13], b[11], b[9], 0.0).as_ref());
-    let u_poly = &u_inner + &lin(b[7], b[5], b[3], b[1]);
-    let u = dense::mul(a.as_ref(), u_poly.as_ref());
+    let u_inner = mul(&a6, &lin(b[13], b[11], b[9], 0.0));
+    let u_poly: Vec<f64> = u_inner
+        .iter()
+        .zip(lin(b[7], b[5], b[3], b[1]))
+        .map(|(x, y)| x + y)
+        .collect();
+    let u = mul(&a, &u_poly);
     // V = A6 (b12 A6 + b10 A4 + b8 A2) + b6 A6 + b4 A4 + b2 A2 + b0 I
-    let v_inner = dense::mul(a6.as_ref(), lin(b[12], b[10], b[8], 0.0).as_ref());
-    let v = &v_inner + &lin(b[6], b[4], b[2], b[0]);
-    let mut r = solve(u, v)?;
+    let v_inner = mul(&a6, &lin(b[12], b[10], b[8], 0.0));
+    let v: Vec<f64> = v_inner
+        .iter()
+        .zip(lin(b[6], b[4], b[2], b[0]))
+        .map(|(x, y)| x + y)
+        .collect();
+    let mut r = rational(u, v)?;
     for _ in 0..s {
-        r = dense::mul(r.as_ref(), r.as_ref());
+        r = mul(&r, &r);
     }
     Ok(r)
 }

@@ -425,8 +425,23 @@ fn doubling(
     h: Mat<f64>,
     max_steps: usize,
 ) -> Result<(Mat<f64>, usize), RiccatiError> {
-    use dense::sq;
+    // Small sizes get their own instance with `n` a compile-time constant:
+    // the inlined kernels then unroll and vectorize (2.4x fewer
+    // instructions at n = 10) while performing the same operations in the
+    // same order, so the result does not depend on which instance ran.
     let n = a.nrows();
+    dense::by_size!(n, doubling_sized(a, g, h, max_steps))
+}
+
+fn doubling_sized<S: dense::Size>(
+    size: S,
+    a: Mat<f64>,
+    g: Mat<f64>,
+    h: Mat<f64>,
+    max_steps: usize,
+) -> Result<(Mat<f64>, usize), RiccatiError> {
+    use dense::sq;
+    let n = size.get();
     let raw = |m: &Mat<f64>| -> Vec<f64> {
         (0..n)
             .flat_map(|j| (0..n).map(move |i| m[(i, j)]))
@@ -444,7 +459,7 @@ fn doubling(
         })?;
     let mut change = f64::INFINITY;
     for k in 1..=max_steps {
-        sq::mul(n, &g, &h, &mut w);
+        size.mul(&g, &h, &mut w);
         for i in 0..n {
             w[i * n + i] += 1.0;
         }
@@ -453,18 +468,18 @@ fn doubling(
             pivot_ratio: e.pivot_ratio,
         })?;
         wa.copy_from_slice(&a);
-        lu.solve_raw(&mut wa, &mut scratch);
+        size.solve(&lu, &mut wa, &mut scratch);
         wg.copy_from_slice(&g);
-        lu.solve_raw(&mut wg, &mut scratch);
+        size.solve(&lu, &mut wg, &mut scratch);
         // A W^-1 A
-        sq::mul(n, &a, &wa, &mut a_next);
+        size.mul(&a, &wa, &mut a_next);
         // G + (A W^-1 G) A'
         sq::transpose(n, &a, &mut at);
-        sq::mul(n, &a, &wg, &mut t1);
-        sq::mul(n, &t1, &at, &mut t2);
+        size.mul(&a, &wg, &mut t1);
+        size.mul(&t1, &at, &mut t2);
         // H + A' (H W^-1 A); wg is free again and holds dH
-        sq::mul(n, &h, &wa, &mut t1);
-        sq::mul(n, &at, &t1, &mut wg);
+        size.mul(&h, &wa, &mut t1);
+        size.mul(&at, &t1, &mut wg);
         let (mut dh2, mut h2) = (0.0, 0.0);
         for j in 0..n {
             for i in 0..n {
