@@ -285,6 +285,8 @@ pub trait Size: Copy {
     fn mul(self, a: &[f64], b: &[f64], c: &mut [f64]);
     /// `x <- A^-1 x` with the factorization of `A`.
     fn solve(self, lu: &Lu, x: &mut [f64], scratch: &mut [f64]);
+    /// Refactorizes `lu` with the column-major matrix `a`.
+    fn factor(self, lu: &mut Lu, a: &[f64]) -> Result<(), Singular>;
 }
 /// A dimension known at compile time.
 #[derive(Clone, Copy)]
@@ -300,6 +302,9 @@ impl<const N: usize> Size for Fixed<N> {
     fn solve(self, lu: &Lu, x: &mut [f64], _scratch: &mut [f64]) {
         lu.solve_fixed::<N>(x);
     }
+    fn factor(self, lu: &mut Lu, a: &[f64]) -> Result<(), Singular> {
+        lu.refactor_fixed::<N>(a)
+    }
 }
 /// A dimension known at run time.
 #[derive(Clone, Copy)]
@@ -314,6 +319,9 @@ impl Size for Dyn {
     }
     fn solve(self, lu: &Lu, x: &mut [f64], scratch: &mut [f64]) {
         lu.solve_raw(self.0, x, scratch);
+    }
+    fn factor(self, lu: &mut Lu, a: &[f64]) -> Result<(), Singular> {
+        lu.refactor_raw(a)
     }
 }
 
@@ -382,12 +390,18 @@ impl Lu {
     pub fn refactor(&mut self, a: MatRef<'_, f64>) -> Result<(), Singular> {
         let n = self.n;
         assert_eq!((a.nrows(), a.ncols()), (n, n), "Lu::refactor: same size");
-        let lu = &mut self.lu;
         for j in 0..n {
             for i in 0..n {
-                lu[j * n + i] = a[(i, j)];
+                self.lu[j * n + i] = a[(i, j)];
             }
         }
+        self.eliminate()
+    }
+
+    /// Gaussian elimination with partial pivoting of the matrix in `lu`.
+    fn eliminate(&mut self) -> Result<(), Singular> {
+        let n = self.n;
+        let lu = &mut self.lu;
         for (i, p) in self.perm.iter_mut().enumerate() {
             *p = i;
         }
@@ -440,8 +454,64 @@ impl Lu {
     /// factorization's buffers.
     pub fn refactor_raw(&mut self, a: &[f64]) -> Result<(), Singular> {
         let n = self.n;
-        let m = faer::MatRef::from_column_major_slice(a, n, n);
-        self.refactor(m)
+        self.lu.copy_from_slice(&a[..n * n]);
+        self.eliminate()
+    }
+
+    /// [`Lu::refactor_raw`] for a size known at compile time (the same
+    /// elimination on arrays, unrolled by the compiler; same bits).
+    pub fn refactor_fixed<const N: usize>(&mut self, a: &[f64]) -> Result<(), Singular> {
+        if self.n != N {
+            return self.refactor_raw(a);
+        }
+        let (Some(src), Some(lu)) = (
+            a.as_chunks::<N>().0.get(..N),
+            self.lu.as_chunks_mut::<N>().0.get_mut(..N),
+        ) else {
+            return self.refactor_raw(a);
+        };
+        lu.copy_from_slice(src);
+        for (i, p) in self.perm.iter_mut().enumerate() {
+            *p = i;
+        }
+        let (mut pmin, mut pmax) = (f64::INFINITY, 0.0f64);
+        for k in 0..N {
+            let mut p = k;
+            let mut best = lu[k][k].abs();
+            for (i, v) in lu[k].iter().enumerate().skip(k + 1) {
+                if v.abs() > best {
+                    best = v.abs();
+                    p = i;
+                }
+            }
+            pmin = pmin.min(best);
+            pmax = pmax.max(best);
+            if best == 0.0 || !best.is_finite() {
+                return Err(Singular { pivot_ratio: 0.0 });
+            }
+            if p != k {
+                self.perm.swap(p, k);
+                for col in lu.iter_mut() {
+                    col.swap(k, p);
+                }
+            }
+            let pivot = lu[k][k];
+            for v in lu[k].iter_mut().skip(k + 1) {
+                *v /= pivot;
+            }
+            let lk = lu[k];
+            for col in lu.iter_mut().skip(k + 1) {
+                let ukj = col[k];
+                if ukj == 0.0 {
+                    continue;
+                }
+                for (x, l) in col.iter_mut().zip(&lk).skip(k + 1) {
+                    *x -= l * ukj;
+                }
+            }
+        }
+        self.pivot_ratio = if N == 0 { 1.0 } else { pmin / pmax };
+        Ok(())
     }
 
     /// Overwrites the `n x m` column-major `x` with `A^-1 x`; `scratch` holds
@@ -721,6 +791,35 @@ mod tests {
                 assert_eq!(c[(i, j)].to_bits(), s.to_bits());
             }
         }
+    }
+
+    #[test]
+    fn fixed_size_kernels_equal_the_dynamic_ones_bit_for_bit() {
+        let n = 7;
+        let a: Vec<f64> = (0..n * n)
+            .map(|e| ((e * 37 % 23) as f64 - 11.0) / 7.0 + if e % (n + 1) == 0 { 4.0 } else { 0.0 })
+            .collect();
+        let b: Vec<f64> = (0..n * n)
+            .map(|e| ((e * 13 % 17) as f64 - 8.0) / 3.0)
+            .collect();
+        let (mut c1, mut c2) = (vec![0.0; n * n], vec![0.0; n * n]);
+        sq::mul(n, &a, &b, &mut c1);
+        sq::mul_fixed::<7>(&a, &b, &mut c2);
+        assert!(c1.iter().zip(&c2).all(|(x, y)| x.to_bits() == y.to_bits()));
+        let mut l1 = Lu::new(Mat::<f64>::identity(n, n).as_ref()).unwrap();
+        let mut l2 = l1.clone();
+        l1.refactor_raw(&a).unwrap();
+        l2.refactor_fixed::<7>(&a).unwrap();
+        assert!(l1
+            .lu
+            .iter()
+            .zip(&l2.lu)
+            .all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert_eq!(l1.perm, l2.perm);
+        let (mut x1, mut x2) = (b.clone(), b.clone());
+        l1.solve_raw(n, &mut x1, &mut vec![0.0; n]);
+        l2.solve_fixed::<7>(&mut x2);
+        assert!(x1.iter().zip(&x2).all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 
     #[test]

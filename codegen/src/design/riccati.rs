@@ -463,10 +463,11 @@ fn doubling_sized<S: dense::Size>(
         for i in 0..n {
             w[i * n + i] += 1.0;
         }
-        lu.refactor_raw(&w).map_err(|e| RiccatiError::Breakdown {
-            what: "I + G H in the doubling step",
-            pivot_ratio: e.pivot_ratio,
-        })?;
+        size.factor(&mut lu, &w)
+            .map_err(|e| RiccatiError::Breakdown {
+                what: "I + G H in the doubling step",
+                pivot_ratio: e.pivot_ratio,
+            })?;
         wa.copy_from_slice(&a);
         size.solve(&lu, &mut wa, &mut scratch);
         wg.copy_from_slice(&g);
