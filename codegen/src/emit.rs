@@ -49,6 +49,44 @@ fn float(v: f64, p: Precision) -> TokenStream {
     }
 }
 
+/// A float literal as a syntax tree (`-lit` for negative values), with the
+/// same text as [`float`].
+fn float_expr(v: f64, p: Precision) -> syn::Expr {
+    let (text, neg) = match p {
+        Precision::F32 => {
+            let x = v as f32;
+            (format!("{:e}f32", x.abs()), x.is_sign_negative())
+        }
+        Precision::F64 => (format!("{:e}f64", v.abs()), v.is_sign_negative()),
+    };
+    let lit = syn::Expr::Lit(syn::ExprLit {
+        attrs: Vec::new(),
+        lit: syn::Lit::Float(syn::LitFloat::new(&text, proc_macro2::Span::call_site())),
+    });
+    if neg {
+        syn::Expr::Unary(syn::ExprUnary {
+            attrs: Vec::new(),
+            op: syn::UnOp::Neg(Default::default()),
+            expr: Box::new(lit),
+        })
+    } else {
+        lit
+    }
+}
+
+/// `[e0, e1, ...]` as a syntax tree.
+fn array(items: impl IntoIterator<Item = syn::Expr>) -> syn::Expr {
+    syn::Expr::Array(syn::ExprArray {
+        attrs: Vec::new(),
+        bracket_token: Default::default(),
+        elems: items.into_iter().collect(),
+    })
+}
+
+fn float_array(vs: &[f64], p: Precision) -> syn::Expr {
+    array(vs.iter().map(|v| float_expr(*v, p)))
+}
+
 fn floats(vs: &[f64], p: Precision) -> TokenStream {
     let items = vs.iter().map(|v| float(*v, p));
     quote!([#(#items),*])
@@ -115,15 +153,17 @@ pub fn module(spec: &Spec, grid: &GridResult) -> Result<String, EmitError> {
             pub static #id: [#ty; #len] = #vals;
         }
     });
-    let k_rows = grid.nodes.iter().map(|n| {
-        let rows = (0..nu).map(|i| {
+    // The per-node tables are built as syntax trees directly and put into
+    // the parsed file below: parsing tens of thousands of literals back from
+    // tokens was a third of the generation time.
+    let k_table = array(grid.nodes.iter().map(|n| {
+        array((0..nu).map(|i| {
             let row: Vec<f64> = (0..nx).map(|j| n.lqr.k[(i, j)]).collect();
-            floats(&row, p)
-        });
-        quote!([#(#rows),*])
-    });
-    let x_rows = grid.nodes.iter().map(|n| floats(&n.x_trim, p));
-    let u_rows = grid.nodes.iter().map(|n| floats(&n.u_trim, p));
+            float_array(&row, p)
+        }))
+    }));
+    let x_table = array(grid.nodes.iter().map(|n| float_array(&n.x_trim, p)));
+    let u_table = array(grid.nodes.iter().map(|n| float_array(&n.u_trim, p)));
     let c = &spec.constraints;
     let g_rows = (0..nc).map(|i| {
         let row: Vec<f64> = (0..nu).map(|j| c.g[(i, j)]).collect();
@@ -192,11 +232,11 @@ pub fn module(spec: &Spec, grid: &GridResult) -> Result<String, EmitError> {
         #(#axis_items)*
 
         /// LQR gain at every node, `u = u_trim - K (x - x_ref)`, rows per input.
-        pub static K: [[[#ty; NX]; NU]; NODES] = [#(#k_rows),*];
+        pub static K: [[[#ty; NX]; NU]; NODES] = [];
         /// Trim state at every node, SI units.
-        pub static X_TRIM: [[#ty; NX]; NODES] = [#(#x_rows),*];
+        pub static X_TRIM: [[#ty; NX]; NODES] = [];
         /// Trim input at every node.
-        pub static U_TRIM: [[#ty; NU]; NODES] = [#(#u_rows),*];
+        pub static U_TRIM: [[#ty; NU]; NODES] = [];
 
         #constraint_doc
         pub static SCHEDULE: gainsched_runtime::Schedule<#ty, NX, NU, NS, NC> = gainsched_runtime::Schedule {
@@ -221,10 +261,32 @@ pub fn module(spec: &Spec, grid: &GridResult) -> Result<String, EmitError> {
             #(#axis_checks)*
         };
     };
-    let file: syn::File = syn::parse2(tokens).map_err(|e| EmitError {
+    let mut file: syn::File = syn::parse2(tokens).map_err(|e| EmitError {
         module: spec.name.clone(),
         cause: e.to_string(),
     })?;
+    let mut tables = [
+        ("K", Some(k_table)),
+        ("X_TRIM", Some(x_table)),
+        ("U_TRIM", Some(u_table)),
+    ];
+    for item in &mut file.items {
+        if let syn::Item::Static(st) = item {
+            for (name, table) in &mut tables {
+                if st.ident == name {
+                    if let Some(t) = table.take() {
+                        *st.expr = t;
+                    }
+                }
+            }
+        }
+    }
+    if tables.iter().any(|(_, t)| t.is_some()) {
+        return Err(EmitError {
+            module: spec.name.clone(),
+            cause: "a table placeholder is missing".to_string(),
+        });
+    }
     Ok(prettyplease::unparse(&file))
 }
 
