@@ -257,7 +257,10 @@ pub fn trim<M: Dynamics + ?Sized>(
         let jtr = dense::mul_tn(j.as_ref(), rv.as_ref());
         let diag: Vec<f64> = (0..nf).map(|i| jtj[(i, i)].max(1e-300)).collect();
         let mut improved = false;
-        for _ in 0..30 {
+        // a polishing step at rounding level either helps at once or not at
+        // all: do not spend damping trials on noise
+        let trials = if polish > 0 { 1 } else { 30 };
+        for _ in 0..trials {
             let lhs = Mat::from_fn(nf, nf, |i, k| {
                 jtj[(i, k)] + if i == k { lambda * diag[i] } else { 0.0 }
             });
