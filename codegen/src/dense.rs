@@ -31,10 +31,8 @@ pub fn mul(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     c
 }
 
-/// `C = A * B` into an existing `C` of the right shape, without allocating
-/// (the hot loops of the doubling reuse their buffers). Same arithmetic as
-/// [`mul`].
-pub fn mul_into(c: &mut Mat<f64>, a: &Mat<f64>, b: MatRef<'_, f64>) {
+/// `C = A * B` into an existing `C` of the right shape.
+fn mul_into(c: &mut Mat<f64>, a: &Mat<f64>, b: MatRef<'_, f64>) {
     assert_eq!(a.ncols(), b.nrows(), "mul_into: inner dimensions");
     assert_eq!(
         (c.nrows(), c.ncols()),
@@ -74,37 +72,10 @@ pub fn mul_into(c: &mut Mat<f64>, a: &Mat<f64>, b: MatRef<'_, f64>) {
     }
 }
 
-/// `C = A^T * B` into an existing `C`: dot products of contiguous columns,
-/// accumulated in increasing `k` like [`mul`], so bit-identical to
-/// `mul(A^T, B)`.
-pub fn mul_tn_into(c: &mut Mat<f64>, a: &Mat<f64>, b: &Mat<f64>) {
-    assert_eq!(a.nrows(), b.nrows(), "mul_tn_into: inner dimensions");
-    assert_eq!(
-        (c.nrows(), c.ncols()),
-        (a.ncols(), b.ncols()),
-        "mul_tn_into: output shape"
-    );
-    for j in 0..b.ncols() {
-        let bj = b.col_as_slice(j);
-        for i in 0..a.ncols() {
-            let mut t = 0.0;
-            for (x, y) in a.col_as_slice(i).iter().zip(bj) {
-                t += x * y;
-            }
-            c[(i, j)] = t;
-        }
-    }
-}
-
 /// `A^T * B`.
 pub fn mul_tn(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     assert_eq!(a.nrows(), b.nrows(), "mul_tn: inner dimensions");
     mul(a.transpose(), b)
-}
-
-/// `A * B^T`.
-pub fn mul_nt(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
-    mul(a, b.transpose())
 }
 
 /// Applies `f` to every entry of an owned copy.
@@ -140,13 +111,6 @@ pub fn fro(m: MatRef<'_, f64>) -> f64 {
         }
     }
     s.sqrt()
-}
-
-/// Induced 1-norm (largest absolute column sum).
-pub fn norm1(m: MatRef<'_, f64>) -> f64 {
-    (0..m.ncols())
-        .map(|j| (0..m.nrows()).map(|i| m[(i, j)].abs()).sum::<f64>())
-        .fold(0.0, f64::max)
 }
 
 /// `M` scaled by `s`.
@@ -559,20 +523,6 @@ impl Lu {
                 }
             }
             *xj = y;
-        }
-    }
-
-    /// Overwrites `x` with `A^-1 x` (column by column; `scratch` holds one
-    /// column, length `n`).
-    pub fn solve_in_place(&self, x: &mut Mat<f64>, scratch: &mut [f64]) {
-        for j in 0..x.ncols() {
-            let xj = x.col_as_slice_mut(j);
-            for (i, s) in scratch.iter_mut().enumerate().take(self.n) {
-                *s = xj[self.perm[i]];
-            }
-            xj.copy_from_slice(&scratch[..self.n]);
-            self.forward(xj);
-            self.backward(xj);
         }
     }
 

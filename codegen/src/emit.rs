@@ -13,7 +13,6 @@ use crate::schedule::GridResult;
 use crate::spec::{Precision, Spec};
 use proc_macro2::{Literal, TokenStream};
 use quote::{format_ident, quote};
-use std::str::FromStr;
 
 /// Emission failed: our own output did not parse (an internal error).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -28,29 +27,11 @@ pub struct EmitError {
 /// Version of the generator, stamped into every output.
 pub const GENERATOR_VERSION: &str = env!("CARGO_PKG_VERSION");
 
-/// One float literal of the table's type; negative values as `-lit`.
-fn float(v: f64, p: Precision) -> TokenStream {
-    let (text, neg) = match p {
-        Precision::F32 => {
-            let x = v as f32;
-            (format!("{:e}f32", x.abs()), x.is_sign_negative())
-        }
-        Precision::F64 => (format!("{:e}f64", v.abs()), v.is_sign_negative()),
-    };
-    // `{:e}` of a finite float is its shortest round-trip form in scientific
-    // notation (e.g. `1.2919449e2`); scientific notation also keeps clippy's
-    // `approx_constant` from mistaking a breakpoint of 30 deg for PI/6. The
-    // spec validator rejected non-finite input.
-    let lit = Literal::from_str(&text).expect("the shortest form of a finite float is a literal");
-    if neg {
-        quote!(-#lit)
-    } else {
-        quote!(#lit)
-    }
-}
-
-/// A float literal as a syntax tree (`-lit` for negative values), with the
-/// same text as [`float`].
+/// A float literal of the table's type as a syntax tree (`-lit` for
+/// negative values). `{:e}` of a finite float is its shortest round-trip
+/// form in scientific notation (e.g. `1.2919449e2`); scientific notation
+/// also keeps clippy's `approx_constant` from mistaking a breakpoint of
+/// 30 deg for PI/6. The spec validator rejected non-finite input.
 fn float_expr(v: f64, p: Precision) -> syn::Expr {
     let (text, neg) = match p {
         Precision::F32 => {
@@ -88,8 +69,8 @@ fn float_array(vs: &[f64], p: Precision) -> syn::Expr {
 }
 
 fn floats(vs: &[f64], p: Precision) -> TokenStream {
-    let items = vs.iter().map(|v| float(*v, p));
-    quote!([#(#items),*])
+    let e = float_array(vs, p);
+    quote!(#e)
 }
 
 fn strings(vs: &[String]) -> TokenStream {
