@@ -21,6 +21,10 @@ pub struct Generated {
     pub report: String,
     /// Size of the numeric tables, bytes.
     pub table_bytes: usize,
+    /// The MPC, when the spec has an `[mpc]` section.
+    pub mpc: Option<crate::design::mpc::MpcDesign>,
+    /// Size in bytes of the MPC tables (0 without MPC).
+    pub mpc_bytes: usize,
 }
 
 /// Why generation failed.
@@ -32,6 +36,9 @@ pub enum GenerateError {
     /// Grid points failed (all of them listed).
     #[error(transparent)]
     Grid(#[from] GridError),
+    /// The MPC could not be built.
+    #[error("{0}")]
+    Mpc(String),
     /// Internal emission failure.
     #[error(transparent)]
     Emit(#[from] EmitError),
@@ -48,15 +55,42 @@ pub enum GenerateError {
 /// Runs the pipeline and emits the module.
 pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
     let grid = schedule::run(spec)?;
-    let source = format!("{}{}", emit::header(spec), emit::module(spec, &grid)?);
+    let mpc = match spec.mpc {
+        Some(_) => Some(
+            crate::design::mpc::design(spec, None)
+                .map_err(|e| GenerateError::Mpc(format!("{}: {e}", spec.file.display())))?,
+        ),
+        None => None,
+    };
+    let source = format!(
+        "{}{}",
+        emit::header(spec, mpc.as_ref()),
+        emit::module(spec, &grid, mpc.as_ref())?
+    );
     let table_bytes = emit::table_bytes(spec);
-    let report = report(spec, &grid, table_bytes);
+    let mpc_bytes = mpc
+        .as_ref()
+        .map_or(0, |d| crate::emit_mpc::table_bytes(d, spec.precision));
+    let mut report = report(spec, &grid, table_bytes);
+    if let Some(d) = &mpc {
+        let _ = writeln!(report, "{}", crate::emit_mpc::summary(d));
+        let _ = writeln!(
+            report,
+            "MPC tables: {mpc_bytes} bytes ({} x {} ADMM matrix and two {} x {} gains)",
+            d.qp.nv(),
+            d.qp.nv(),
+            d.qp.nv(),
+            d.qp.nx
+        );
+    }
     Ok(Generated {
         file_name: format!("{}.rs", spec.name),
         source,
         grid,
         report,
         table_bytes,
+        mpc,
+        mpc_bytes,
     })
 }
 

@@ -1,5 +1,7 @@
 //! `gainsched`: command-line shell over the `gainsched-codegen` library.
 
+mod cli_mpc;
+
 use clap::{Parser, Subcommand};
 use faer::MatRef;
 use gainsched_codegen::design::lqr::{design_at, PointDesign};
@@ -52,6 +54,30 @@ enum Command {
         /// Write nothing; exit non-zero if `DIR/<name>.rs` differs from what would be generated.
         #[arg(long)]
         check: bool,
+    },
+    /// Solve the spec's MPC for one initial state with Clarabel, the runtime's ADMM and the LQR.
+    Mpc {
+        /// Schedule spec (.toml) with an `[mpc]` section.
+        spec: PathBuf,
+        /// Initial state, comma-separated, in the model's SI units (reference: the trim state).
+        #[arg(
+            long,
+            allow_hyphen_values = true,
+            required_unless_present = "export_qp"
+        )]
+        x0: Option<String>,
+        /// Override the spec's horizon.
+        #[arg(long)]
+        horizon: Option<usize>,
+        /// Write sampled QP instances with both solutions as JSON to this file instead.
+        #[arg(long, conflicts_with = "x0")]
+        export_qp: Option<PathBuf>,
+        /// Number of instances for --export-qp.
+        #[arg(long, default_value_t = 100, requires = "export_qp")]
+        samples: usize,
+        /// Print one JSON object instead of a report.
+        #[arg(long, conflicts_with = "export_qp")]
+        json: bool,
     },
 }
 
@@ -328,6 +354,21 @@ fn main() -> ExitCode {
             json,
             check,
         } => run_generate(spec, out, json.as_deref(), *check),
+        Command::Mpc {
+            spec,
+            x0,
+            horizon,
+            export_qp,
+            samples,
+            json,
+        } => cli_mpc::run(
+            spec,
+            x0.as_deref(),
+            *horizon,
+            export_qp.as_deref(),
+            *samples,
+            *json,
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -119,7 +119,7 @@ pub fn node_indices(dims: &[usize]) -> Vec<Vec<usize>> {
         .collect()
 }
 
-fn label(spec: &Spec, values: &[f64]) -> String {
+pub(crate) fn label(spec: &Spec, values: &[f64]) -> String {
     spec.axes
         .iter()
         .zip(values)

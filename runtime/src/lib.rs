@@ -11,6 +11,9 @@
 //!   followed by the exact Euclidean projection onto the input polytope
 //!   `G u <= h` ([`InputConstraints::project`], a bounded primal active-set
 //!   method);
+//! - [`Mpc::solve`]: the condensed MPC with input limits, by ADMM with a
+//!   fixed iteration count over generator-made tables, warm-started, its
+//!   first input projected onto the limits;
 //! - [`Status`]: what happened, as a bit set.
 //!
 //! # Numbers that are not finite
@@ -39,6 +42,7 @@
 mod constraints;
 mod interp;
 mod law;
+mod mpc;
 mod project;
 mod scalar;
 mod schedule;
@@ -47,6 +51,7 @@ mod validate;
 
 pub use constraints::InputConstraints;
 pub use law::lqr_law;
+pub use mpc::{AdmmMemory, AdmmParts, AdmmSettings, AdmmWorkspace, Mpc, MpcSolve};
 pub use project::{Projection, ProjectionOutcome};
 pub use scalar::Scalar;
 pub use schedule::Schedule;

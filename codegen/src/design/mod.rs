@@ -3,6 +3,7 @@
 
 pub mod certify;
 pub mod lqr;
+pub mod mpc;
 mod refine;
 pub mod riccati;
 

@@ -30,15 +30,20 @@
 //!
 //! [output]
 //! precision = "f32"                # or "f64"
+//!
+//! [mpc]                            # optional: condensed MPC, see [`mpc`]
+//! horizon = 10
 //! ```
 //!
 //! Unknown keys are rejected, and every error names the file, line and
 //! column of the offending value.
 
+pub mod mpc;
 mod raw;
 mod resolve;
 pub mod units;
 
+pub use mpc::{AdmmConfig, MpcConfig};
 pub use resolve::{Axis, Constraints, ModelSpec, Precision, Spec};
 
 use std::path::{Path, PathBuf};

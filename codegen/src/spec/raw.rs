@@ -25,6 +25,8 @@ pub(crate) struct RawSpec {
     pub constraints: Option<RawConstraints>,
     #[serde(default)]
     pub output: Option<RawOutput>,
+    #[serde(default)]
+    pub mpc: Option<Spanned<RawMpc>>,
 }
 
 #[derive(Deserialize)]
@@ -107,4 +109,37 @@ pub(crate) struct RawLinear {
 pub(crate) struct RawOutput {
     #[serde(default)]
     pub precision: Option<Spanned<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawMpc {
+    pub horizon: Spanned<i64>,
+    #[serde(default)]
+    pub point: Option<Spanned<BTreeMap<String, Spanned<f64>>>>,
+    #[serde(default, rename = "Q")]
+    pub q: Option<Spanned<toml::Value>>,
+    #[serde(default, rename = "R")]
+    pub r: Option<Spanned<toml::Value>>,
+    #[serde(default)]
+    pub admm: Option<RawAdmm>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawAdmm {
+    #[serde(default)]
+    pub rho: Option<Spanned<toml::Value>>,
+    #[serde(default)]
+    pub iterations: Option<Spanned<toml::Value>>,
+    #[serde(default)]
+    pub sigma: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub alpha: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub tolerance: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub samples: Option<Spanned<i64>>,
+    #[serde(default)]
+    pub max_iterations: Option<Spanned<i64>>,
 }

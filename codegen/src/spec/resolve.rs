@@ -82,6 +82,8 @@ pub struct Spec {
     pub constraints: Constraints,
     /// Table precision.
     pub precision: Precision,
+    /// The `[mpc]` section, if any.
+    pub mpc: Option<super::MpcConfig>,
     /// State names.
     pub states: Vec<String>,
     /// Input names.
@@ -99,13 +101,13 @@ impl Spec {
     }
 }
 
-struct Ctx<'a> {
-    file: &'a Path,
-    text: &'a str,
+pub(super) struct Ctx<'a> {
+    pub(super) file: &'a Path,
+    pub(super) text: &'a str,
 }
 
 impl Ctx<'_> {
-    fn err(&self, span: Range<usize>, message: impl Into<String>) -> SpecError {
+    pub(super) fn err(&self, span: Range<usize>, message: impl Into<String>) -> SpecError {
         let (line, column) = line_col(self.text, span.start);
         SpecError {
             file: self.file.to_path_buf(),
@@ -182,7 +184,7 @@ impl Ctx<'_> {
     }
 
     /// Per-variable SI factors from `"si"` or an array of unit names.
-    fn units(
+    pub(super) fn units(
         &self,
         what: &str,
         v: &Spanned<toml::Value>,
@@ -239,7 +241,7 @@ impl Ctx<'_> {
 
     /// A weight: `{ diag = [...] }`, `{ bryson = [...] }` or a full matrix,
     /// converted to SI with the per-variable factors.
-    fn weight(
+    pub(super) fn weight(
         &self,
         what: &str,
         v: &Spanned<toml::Value>,
@@ -733,9 +735,17 @@ pub(super) fn resolve(file: &Path, text: &str, raw: RawSpec) -> Result<Spec, Spe
         trim,
         constraints,
         precision,
+        mpc: None,
         states,
         inputs,
         state_units,
         input_units,
+    })
+    .and_then(|spec| {
+        let mpc = match &raw.mpc {
+            Some(m) => Some(super::mpc::resolve(&cx, m, &spec, &fx, &fu)?),
+            None => None,
+        };
+        Ok(Spec { mpc, ..spec })
     })
 }

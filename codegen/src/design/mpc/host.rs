@@ -1,0 +1,138 @@
+//! The reference solve on the host: Clarabel (interior point, `f64`) on the
+//! condensed QP.
+
+use super::condense::CondensedQp;
+use super::MpcError;
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+/// How a Clarabel solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HostStatus {
+    /// Solved to the tolerances below.
+    Solved,
+    /// Solved to Clarabel's reduced tolerances only.
+    AlmostSolved,
+    /// Primal infeasible (cannot happen for a feasible trim: `U = 0` is
+    /// feasible; reported if the data say otherwise).
+    Infeasible,
+    /// Anything else: iteration limit, numerical trouble, ...
+    NotSolved,
+}
+
+impl HostStatus {
+    /// Stable lower-case name (JSON and reports).
+    pub fn name(self) -> &'static str {
+        match self {
+            HostStatus::Solved => "solved",
+            HostStatus::AlmostSolved => "almost_solved",
+            HostStatus::Infeasible => "infeasible",
+            HostStatus::NotSolved => "not_solved",
+        }
+    }
+}
+
+/// Clarabel's answer.
+#[derive(Debug, Clone)]
+pub struct HostSolution {
+    /// The input deviations `U` (`N nu`); meaningful for `Solved` and
+    /// `AlmostSolved`.
+    pub du: Vec<f64>,
+    /// Outcome.
+    pub status: HostStatus,
+    /// Clarabel's own status, for messages.
+    pub detail: String,
+    /// Interior-point iterations.
+    pub iterations: u32,
+}
+
+/// Tolerances of the reference solve: Clarabel's defaults are `1e-8`; the
+/// LQR-equivalence check asks for `1e-8` relative on the first input, so the
+/// reference is solved two orders tighter.
+const TOL: f64 = 1e-10;
+
+/// A Clarabel problem set up once for a QP; [`HostSolver::solve`] changes
+/// only the linear term.
+pub struct HostSolver {
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+    nz: usize,
+}
+
+fn csc(m: &faer::Mat<f64>, upper_only: bool) -> CscMatrix<f64> {
+    let (rows, cols) = (m.nrows(), m.ncols());
+    let mut colptr = Vec::with_capacity(cols + 1);
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    colptr.push(0);
+    for j in 0..cols {
+        let last = if upper_only { (j + 1).min(rows) } else { rows };
+        for i in 0..last {
+            let v = m[(i, j)];
+            if v != 0.0 {
+                rowval.push(i);
+                nzval.push(v);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(rows, cols, colptr, rowval, nzval)
+}
+
+impl HostSolver {
+    /// Prepares the sparse data of `qp` (upper triangle of `H`, the rows `C`).
+    pub fn new(qp: &CondensedQp) -> Self {
+        Self {
+            p: csc(&qp.h, true),
+            a: csc(&qp.c, false),
+            b: qp.upper.clone(),
+            nz: qp.nz(),
+        }
+    }
+
+    /// Solves the QP for the linear term `q` (`N nu` entries).
+    pub fn solve(&self, q: &[f64]) -> Result<HostSolution, MpcError> {
+        if q.len() != self.p.n {
+            return Err(MpcError::Shape {
+                matrix: "q",
+                expected: (self.p.n, 1),
+                got: (q.len(), 1),
+            });
+        }
+        if !q.iter().all(|v| v.is_finite()) {
+            return Err(MpcError::NonFinite { matrix: "q" });
+        }
+        let settings = DefaultSettingsBuilder::<f64>::default()
+            .verbose(false)
+            .tol_gap_abs(TOL)
+            .tol_gap_rel(TOL)
+            .tol_feas(TOL)
+            .tol_ktratio(1e-8)
+            .max_iter(200)
+            .max_threads(1)
+            .build()
+            .map_err(|e| MpcError::Solver(format!("Clarabel settings: {e}")))?;
+        let cones = [SupportedConeT::NonnegativeConeT(self.nz)];
+        let mut solver = DefaultSolver::new(&self.p, q, &self.a, &self.b, &cones, settings)
+            .map_err(|e| MpcError::Solver(format!("Clarabel setup: {e}")))?;
+        solver.solve();
+        let s = &solver.solution;
+        let status = match s.status {
+            SolverStatus::Solved => HostStatus::Solved,
+            SolverStatus::AlmostSolved => HostStatus::AlmostSolved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                HostStatus::Infeasible
+            }
+            _ => HostStatus::NotSolved,
+        };
+        Ok(HostSolution {
+            du: s.x.clone(),
+            status,
+            detail: format!("{:?}", s.status),
+            iterations: s.iterations,
+        })
+    }
+}

@@ -1,0 +1,300 @@
+//! Condensed MPC with input limits at one operating point of a spec.
+//!
+//! # Formulation
+//! At the operating point (trim `x_trim`, `u_trim`; discrete model
+//! `x+ = A x + B u` in deviations from the trim, from the exact Jacobians and
+//! a zero-order hold at the spec's rate) the MPC over `N` stages is
+//!
+//! ```text
+//! minimize   sum_{k=0}^{N-1} (x_k' Q x_k + du_k' R du_k) + x_N' P x_N
+//! subject to x_{k+1} = A x_k + B du_k,   x_0 = dx0 = x - x_ref,
+//!            G (u_trim + du_k) <= h      for k = 0 .. N-1,
+//! ```
+//!
+//! with `P` the solution of the DARE for `(A, B, Q, R)`: the cost-to-go of
+//! the LQR beyond the horizon, so that without active limits the MPC's first
+//! input is exactly the LQR's `u_trim - K dx0` (Bellman's principle; tested).
+//! Boxes are rows of `G` (a `[lo, hi]` bound is `u_j <= hi`, `-u_j <= -lo`).
+//!
+//! Condensing eliminates the states: with `X = [x_1; ...; x_N] = Phi dx0 +
+//! Gamma U`, `Phi = [A; A^2; ...; A^N]`, `Gamma` block lower triangular with
+//! blocks `Gamma_ij = A^(i-j) B` (`j <= i`), `Qbar = blkdiag(Q, ..., Q, P)`,
+//! `Rbar = blkdiag(R, ..., R)`, half the cost is, up to a constant,
+//!
+//! ```text
+//! 1/2 U' H U + q' U,    H = Gamma' Qbar Gamma + Rbar,    q = F dx0,    F = Gamma' Qbar Phi,
+//! ```
+//!
+//! and the limits are `C U <= b` with `C = blkdiag(G, ..., G)` and `b` the
+//! stage bound `h - G u_trim` repeated (`>= 0`, since the trim is feasible,
+//! so `U = 0` is always feasible and the QP always has a solution). In the
+//! issue's `l <= C U <= u` form every `l` is `-inf`. `H` is positive definite
+//! because `R` is.
+//!
+//! # Solvers
+//! - host: [`host::HostSolver`] (Clarabel, `f64`, tolerances `1e-10`);
+//! - target: `gainsched_runtime::Mpc` (ADMM, fixed iterations, table
+//!   precision) over [`admm::AdmmTables`], whose `rho` and iteration count
+//!   [`tune::tune`] chooses offline against Clarabel.
+
+pub mod admm;
+pub mod condense;
+pub mod host;
+pub mod tune;
+
+use crate::design::riccati::{self, RiccatiProblem, RiccatiSolution};
+use crate::design::TimeDomain;
+use crate::linearize::{linearize, zoh};
+use crate::spec::{ModelSpec, MpcConfig, Precision, Spec};
+use crate::trim::trim;
+use admm::{runner, AdmmRunner, AdmmTables, Limits};
+use condense::{condense, CondensedQp, QpData};
+use faer::Mat;
+use host::{HostSolution, HostSolver};
+use tune::{tune, TuneInput, Tuning};
+
+/// Why an MPC could not be built or solved. `Display` is one line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MpcError {
+    /// The spec has no `[mpc]` section.
+    #[error("{file}: no [mpc] section (add one with at least `horizon = N`)")]
+    NoSection {
+        /// Spec file.
+        file: String,
+    },
+    /// The horizon is zero.
+    #[error("the MPC horizon must be at least 1")]
+    Horizon,
+    /// A matrix has the wrong shape.
+    #[error("matrix {matrix} is {}x{} but must be {}x{}", got.0, got.1, expected.0, expected.1)]
+    Shape {
+        /// Which matrix.
+        matrix: &'static str,
+        /// Required shape.
+        expected: (usize, usize),
+        /// Given shape.
+        got: (usize, usize),
+    },
+    /// A matrix holds NaN or infinity.
+    #[error("matrix {matrix} has a non-finite entry")]
+    NonFinite {
+        /// Which matrix.
+        matrix: &'static str,
+    },
+    /// The trim input violates a limit.
+    #[error("the trim input violates input constraint row {row}: the MPC needs a feasible trim")]
+    TrimInfeasible {
+        /// Row of `G`.
+        row: usize,
+    },
+    /// `H` (or the ADMM matrix) is not positive definite.
+    #[error("the condensed Hessian H is not positive definite (is R > 0?)")]
+    NotPositiveDefinite,
+    /// The design at the operating point failed.
+    #[error("at the MPC operating point {point}: {cause}")]
+    Design {
+        /// Operating point label.
+        point: String,
+        /// Cause.
+        cause: String,
+    },
+    /// Clarabel refused the problem.
+    #[error("{0}")]
+    Solver(String),
+    /// Clarabel did not solve a tuning sample.
+    #[error("Clarabel did not solve tuning sample {sample}: {status}")]
+    Reference {
+        /// Sample index.
+        sample: usize,
+        /// Clarabel's status.
+        status: String,
+    },
+    /// Bad ADMM settings.
+    #[error("ADMM settings: {0}")]
+    Settings(String),
+    /// The ADMM cannot meet its tolerance.
+    #[error("ADMM tuning: {0}")]
+    Tuning(String),
+    /// Dimensions beyond what the host runner is compiled for.
+    #[error(
+        "the host ADMM runner supports up to {} states, {} inputs and {} constraint rows; \
+         this MPC has {nx}, {nu}, {nc}",
+        admm::MAX_NX,
+        admm::MAX_NU,
+        admm::MAX_NC
+    )]
+    TooLarge {
+        /// States.
+        nx: usize,
+        /// Inputs.
+        nu: usize,
+        /// Rows.
+        nc: usize,
+    },
+}
+
+/// The MPC of a spec: operating point, QP, ADMM tables and their tuning.
+#[derive(Debug, Clone)]
+pub struct MpcDesign {
+    /// Operating point label (e.g. `u=0 m/s, theta=0 deg`).
+    pub label: String,
+    /// Scheduling values, SI.
+    pub point: Vec<f64>,
+    /// Trim state.
+    pub x_trim: Vec<f64>,
+    /// Trim input.
+    pub u_trim: Vec<f64>,
+    /// `A_d`.
+    pub a_d: Mat<f64>,
+    /// `B_d`.
+    pub b_d: Mat<f64>,
+    /// The LQR for the MPC's weights (its `P` is the terminal weight).
+    pub lqr: RiccatiSolution,
+    /// The condensed QP.
+    pub qp: CondensedQp,
+    /// The ADMM tables.
+    pub admm: AdmmTables,
+    /// How `rho` and the iteration count were chosen, and the errors.
+    pub tuning: Tuning,
+    /// Table precision.
+    pub precision: Precision,
+    /// Absolute limits `G`.
+    pub g: Mat<f64>,
+    /// Absolute limits `h`.
+    pub h: Vec<f64>,
+}
+
+impl MpcDesign {
+    /// The absolute limits.
+    pub fn limits(&self) -> Limits<'_> {
+        Limits {
+            g: &self.g,
+            h: &self.h,
+        }
+    }
+
+    /// The runtime's ADMM over these tables, in the table precision.
+    pub fn runner(&self) -> Result<Box<dyn AdmmRunner>, MpcError> {
+        match self.precision {
+            Precision::F32 => runner::<f32>(
+                &self.qp,
+                &self.admm,
+                &self.x_trim,
+                &self.u_trim,
+                self.limits(),
+            ),
+            Precision::F64 => runner::<f64>(
+                &self.qp,
+                &self.admm,
+                &self.x_trim,
+                &self.u_trim,
+                self.limits(),
+            ),
+        }
+    }
+
+    /// The plain LQR input `u_trim - K dx0` (unconstrained), model units.
+    pub fn lqr_input(&self, dx0: &[f64]) -> Vec<f64> {
+        let k = &self.lqr.k;
+        (0..self.qp.nu)
+            .map(|i| self.u_trim[i] - (0..self.qp.nx).map(|j| k[(i, j)] * dx0[j]).sum::<f64>())
+            .collect()
+    }
+
+    /// Clarabel's solution for the initial deviation `dx0`.
+    pub fn host_solve(&self, dx0: &[f64]) -> Result<HostSolution, MpcError> {
+        HostSolver::new(&self.qp).solve(&self.qp.linear_term(dx0))
+    }
+}
+
+/// Builds the MPC of `spec` (its `[mpc]` section), with the horizon
+/// replaced by `horizon` when given: operating point, exact linearization,
+/// zero-order hold, DARE for the terminal weight, condensing, ADMM tuning.
+pub fn design(spec: &Spec, horizon: Option<usize>) -> Result<MpcDesign, MpcError> {
+    let cfg: &MpcConfig = spec.mpc.as_ref().ok_or_else(|| MpcError::NoSection {
+        file: spec.file.display().to_string(),
+    })?;
+    let horizon = horizon.unwrap_or(cfg.horizon);
+    let label = crate::schedule::label(spec, &cfg.point);
+    let fail = |cause: String| MpcError::Design {
+        point: label.clone(),
+        cause,
+    };
+    let (x_trim, u_trim, a, b) = match &spec.model {
+        ModelSpec::Nonlinear(model) => {
+            let mut ts = spec.trim.clone();
+            for (ax, v) in spec.axes.iter().zip(&cfg.point) {
+                ts.values.insert(ax.variable.clone(), *v);
+            }
+            let tp = trim(model, &ts, &label, None).map_err(|e| fail(format!("no trim: {e}")))?;
+            let lin = linearize(model, &tp.x, &tp.u);
+            (tp.x, tp.u, lin.a, lin.b)
+        }
+        ModelSpec::Linear(ms) => {
+            let node = cfg
+                .node
+                .ok_or_else(|| fail("a linear model needs a grid node".into()))?;
+            let m = if ms.len() == 1 { &ms[0] } else { &ms[node] };
+            (
+                vec![0.0; spec.states.len()],
+                vec![0.0; spec.inputs.len()],
+                m.a().clone(),
+                m.b().clone(),
+            )
+        }
+    };
+    let hz = spec
+        .rate_hz
+        .ok_or_else(|| fail("the MPC needs a discrete rate".into()))?;
+    let (a_d, b_d) = zoh(a.as_ref(), b.as_ref(), hz).map_err(|e| fail(e.to_string()))?;
+    let lqr = riccati::solve(&RiccatiProblem {
+        domain: TimeDomain::Discrete,
+        a: a_d.as_ref(),
+        b: b_d.as_ref(),
+        q: cfg.q.as_ref(),
+        r: cfg.r.as_ref(),
+        s: None,
+    })
+    .map_err(|e| fail(e.to_string()))?;
+    let c = &spec.constraints;
+    let qp = condense(
+        &QpData {
+            a: &a_d,
+            b: &b_d,
+            q: &cfg.q,
+            r: &cfg.r,
+            p: &lqr.p,
+            g: &c.g,
+            h: &c.h,
+            u_trim: &u_trim,
+        },
+        horizon,
+    )?;
+    let (admm, tuning) = tune(
+        &TuneInput {
+            qp: &qp,
+            k: &lqr.k,
+            p: &lqr.p,
+            x_trim: &x_trim,
+            u_trim: &u_trim,
+            limits: Limits { g: &c.g, h: &c.h },
+            precision: spec.precision,
+        },
+        &cfg.admm,
+    )?;
+    Ok(MpcDesign {
+        label,
+        point: cfg.point.clone(),
+        x_trim,
+        u_trim,
+        a_d,
+        b_d,
+        lqr,
+        qp,
+        admm,
+        tuning,
+        precision: spec.precision,
+        g: c.g.clone(),
+        h: c.h.clone(),
+    })
+}

@@ -1,0 +1,138 @@
+//! Emission of the MPC tables into the generated module (same conventions as
+//! the schedule: data only, typed by `gainsched_runtime::Mpc`, `const`
+//! asserts, round-trip floats).
+
+use crate::design::mpc::MpcDesign;
+use crate::emit::{doc, float_array, float_expr, floats, usize_lit};
+use crate::spec::Precision;
+use faer::Mat;
+use proc_macro2::TokenStream;
+use quote::quote;
+
+/// Bytes of the MPC's numeric tables in precision `p`.
+pub fn table_bytes(d: &MpcDesign, p: Precision) -> usize {
+    let w = match p {
+        Precision::F32 => 4,
+        Precision::F64 => 8,
+    };
+    let (nx, nu, nc, nv) = (d.qp.nx, d.qp.nu, d.qp.nc, d.qp.nv());
+    // M, -M F, -H^-1 F; trims; limits; scales and stage rows/bounds; 4 settings
+    w * (nv * nv + 2 * nv * nx + nx + nu + nc * (nu + 1) + nu + nc * (nu + 1) + 4)
+}
+
+/// One line for the file header and the report: what the tuning chose and
+/// achieved (rounded to 3 digits, so that the text is the same everywhere).
+pub fn summary(d: &MpcDesign) -> String {
+    let t = &d.tuning;
+    format!(
+        "MPC at {}: N = {}, ADMM rho = {} ({}), {} iterations ({}); first-input error against \
+         Clarabel over {} sampled states ({} with an active limit): worst {:.3e}, median {:.3e} \
+         (tolerance {:.3e})",
+        d.label,
+        d.qp.horizon,
+        t.rho,
+        if t.auto_rho { "auto" } else { "spec" },
+        t.iterations,
+        if t.auto_iterations { "auto" } else { "spec" },
+        t.samples,
+        t.active,
+        t.worst_error,
+        t.median_error,
+        t.tolerance
+    )
+}
+
+fn flat(m: &Mat<f64>, p: Precision) -> syn::Expr {
+    let v: Vec<f64> = (0..m.nrows())
+        .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
+        .collect();
+    float_array(&v, p)
+}
+
+/// The MPC items (tokens) and the large tables to splice in as syntax trees
+/// (name of the `static`, its value).
+pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, syn::Expr)>) {
+    let ty = match p {
+        Precision::F32 => quote!(f32),
+        Precision::F64 => quote!(f64),
+    };
+    let (nu, nc) = (d.qp.nu, d.qp.nc);
+    let horizon = usize_lit(d.qp.horizon);
+    let nv = usize_lit(d.qp.nv());
+    let nz = usize_lit(d.qp.nz());
+    let t = &d.admm;
+    let x_trim = floats(&d.x_trim, p);
+    let u_trim = floats(&d.u_trim, p);
+    let g_rows = (0..nc).map(|i| {
+        let row: Vec<f64> = (0..nu).map(|j| d.g[(i, j)]).collect();
+        floats(&row, p)
+    });
+    let h = floats(&d.h, p);
+    let scale = floats(&t.input_scale, p);
+    let stage_rows = (0..nc).map(|i| {
+        let row: Vec<f64> = (0..nu).map(|j| t.stage_rows[(i, j)]).collect();
+        floats(&row, p)
+    });
+    let stage_bounds = floats(&t.stage_bounds, p);
+    let (rho, rho_inv, sigma, alpha) = (
+        float_expr(t.rho, p),
+        float_expr(1.0 / t.rho, p),
+        float_expr(t.sigma, p),
+        float_expr(t.alpha, p),
+    );
+    let iterations = proc_macro2::Literal::u32_unsuffixed(t.iterations);
+    let mpc_doc = doc(&format!(
+        "The condensed MPC (see `gainsched_runtime::Mpc`).\n\n{}.",
+        summary(d)
+    ));
+    let tokens = quote! {
+        /// MPC horizon (stages).
+        pub const MPC_HORIZON: usize = #horizon;
+        /// Decision variables of the condensed QP, `MPC_HORIZON * NU`.
+        pub const MPC_NV: usize = #nv;
+        /// Constraint rows of the condensed QP, `MPC_HORIZON * NC`.
+        pub const MPC_NZ: usize = #nz;
+        /// The ADMM memory the MPC needs (one per controller: it carries the warm start).
+        pub type MpcWorkspace = gainsched_runtime::AdmmWorkspace<#ty, MPC_NV, MPC_NZ>;
+        /// `M = (H + sigma I + rho C'C)^-1` in scaled coordinates, row-major.
+        pub static MPC_KKT_INVERSE: [#ty; MPC_NV * MPC_NV] = [];
+        /// `-M F`, row-major (`MPC_NV x NX`).
+        pub static MPC_STATE_GAIN: [#ty; MPC_NV * NX] = [];
+        /// `-H^-1 F`, row-major (`MPC_NV x NX`): the unconstrained optimum.
+        pub static MPC_UNCONSTRAINED_GAIN: [#ty; MPC_NV * NX] = [];
+        #mpc_doc
+        pub static MPC: gainsched_runtime::Mpc<'static, #ty, NX, NU, NC> = gainsched_runtime::Mpc {
+            format_version: gainsched_runtime::FORMAT_VERSION,
+            horizon: MPC_HORIZON,
+            x_trim: #x_trim,
+            u_trim: #u_trim,
+            constraints: gainsched_runtime::InputConstraints {
+                g: [#(#g_rows),*],
+                h: #h,
+            },
+            input_scale: #scale,
+            stage_rows: [#(#stage_rows),*],
+            stage_bounds: #stage_bounds,
+            kkt_inverse: &MPC_KKT_INVERSE,
+            state_gain: &MPC_STATE_GAIN,
+            unconstrained_gain: &MPC_UNCONSTRAINED_GAIN,
+            settings: gainsched_runtime::AdmmSettings {
+                rho: #rho,
+                rho_inv: #rho_inv,
+                sigma: #sigma,
+                alpha: #alpha,
+                iterations: #iterations,
+            },
+        };
+        const _: () = {
+            assert!(MPC_NV == MPC_HORIZON * NU && MPC_NZ == MPC_HORIZON * NC, "MPC sizes");
+            assert!(MPC.layout_ok(), "MPC table lengths match the horizon");
+        };
+    };
+    let tables = vec![
+        ("MPC_KKT_INVERSE", flat(&t.kkt_inverse, p)),
+        ("MPC_STATE_GAIN", flat(&t.state_gain, p)),
+        ("MPC_UNCONSTRAINED_GAIN", flat(&t.unconstrained_gain, p)),
+    ];
+    (tokens, tables)
+}

@@ -1,0 +1,318 @@
+//! The `[mpc]` section of a spec.
+//!
+//! ```toml
+//! [mpc]
+//! horizon = 10                        # stages N (1 to 100)
+//! point = { u = 0.0, theta = 0.0 }    # operating point, in the axes' units;
+//!                                     # default: the grid's centre node
+//! # Q = { diag = [...] }              # default: [weights] (same syntax and units)
+//! # R = { diag = [...] }
+//!
+//! [mpc.admm]
+//! rho = "auto"                        # or a number > 0 (scaled coordinates)
+//! iterations = "auto"                 # or a count >= 1
+//! tolerance = 0.05                    # auto target on the first input, SI input
+//!                                     # units, infinity norm; default: 0.1 % of
+//!                                     # the largest |h_i| / max_j |G_ij|
+//! samples = 200                       # sampled initial states for auto
+//! max_iterations = 100                # largest count auto may choose
+//! sigma = 1e-6                        # proximal weight
+//! alpha = 1.6                         # over-relaxation, in (0, 2)
+//! ```
+
+use super::raw::RawMpc;
+use super::resolve::{Ctx, Spec};
+use super::SpecError;
+use crate::spec::ModelSpec;
+use faer::Mat;
+use toml::Spanned;
+
+/// Largest horizon accepted (the condensed Hessian grows as `(N nu)^2`).
+pub const MAX_HORIZON: usize = 100;
+
+/// The `[mpc]` section, validated, SI units.
+#[derive(Debug, Clone)]
+pub struct MpcConfig {
+    /// Horizon `N` (stages).
+    pub horizon: usize,
+    /// Scheduling values of the operating point, one per axis, SI.
+    pub point: Vec<f64>,
+    /// The grid node at the operating point, if it is one (flat index, last
+    /// axis fastest).
+    pub node: Option<usize>,
+    /// Stage state weight, SI.
+    pub q: Mat<f64>,
+    /// Stage input weight, SI.
+    pub r: Mat<f64>,
+    /// ADMM settings.
+    pub admm: AdmmConfig,
+}
+
+/// `[mpc.admm]`, validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdmmConfig {
+    /// `None`: chosen by the generator.
+    pub rho: Option<f64>,
+    /// `None`: chosen by the generator.
+    pub iterations: Option<u32>,
+    /// Proximal weight `sigma >= 0`.
+    pub sigma: f64,
+    /// Over-relaxation in `(0, 2)`.
+    pub alpha: f64,
+    /// Target error of the first input for `auto` (SI input units, infinity
+    /// norm).
+    pub tolerance: f64,
+    /// Number of sampled initial states for `auto` and for the recorded
+    /// errors.
+    pub samples: usize,
+    /// Largest iteration count `auto` may choose.
+    pub max_iterations: u32,
+}
+
+fn positive_int(
+    cx: &Ctx<'_>,
+    what: &str,
+    v: &Spanned<i64>,
+    lo: i64,
+    hi: i64,
+) -> Result<i64, SpecError> {
+    let n = *v.get_ref();
+    if (lo..=hi).contains(&n) {
+        Ok(n)
+    } else {
+        Err(cx.err(v.span(), format!("{what} = {n}: must be {lo} to {hi}")))
+    }
+}
+
+/// `"auto"` or a value accepted by `parse`.
+fn auto_or<T>(
+    cx: &Ctx<'_>,
+    what: &str,
+    v: Option<&Spanned<toml::Value>>,
+    parse: impl Fn(&toml::Value) -> Option<T>,
+    expected: &str,
+) -> Result<Option<T>, SpecError> {
+    match v {
+        None => Ok(None),
+        Some(s) => match s.get_ref() {
+            toml::Value::String(a) if a == "auto" => Ok(None),
+            other => parse(other).map(Some).ok_or_else(|| {
+                cx.err(s.span(), format!("{what}: expected \"auto\" or {expected}"))
+            }),
+        },
+    }
+}
+
+pub(super) fn resolve(
+    cx: &Ctx<'_>,
+    raw: &Spanned<RawMpc>,
+    spec: &Spec,
+    fx: &[f64],
+    fu: &[f64],
+) -> Result<MpcConfig, SpecError> {
+    let m = raw.get_ref();
+    let horizon = positive_int(cx, "mpc.horizon", &m.horizon, 1, MAX_HORIZON as i64)? as usize;
+    if spec.rate_hz.is_none() {
+        return Err(cx.err(
+            raw.span(),
+            "[mpc] needs a discrete-time design: set rate to the controller rate in Hz",
+        ));
+    }
+    if spec.constraints.h.is_empty() {
+        return Err(cx.err(
+            raw.span(),
+            "[mpc] needs input constraints ([constraints]); without them the MPC is the LQR",
+        ));
+    }
+
+    // Operating point: every axis, in its written unit, inside the grid.
+    let (point, node) = match &m.point {
+        None => {
+            let idx: Vec<usize> = spec
+                .axes
+                .iter()
+                .map(|a| (a.breakpoints.len() - 1) / 2)
+                .collect();
+            let values = spec
+                .axes
+                .iter()
+                .zip(&idx)
+                .map(|(a, &i)| a.breakpoints[i])
+                .collect();
+            (values, Some(flat_index(spec, &idx)))
+        }
+        Some(p) => {
+            let given = p.get_ref();
+            if let Some(k) = given
+                .keys()
+                .find(|k| !spec.axes.iter().any(|a| &a.variable == *k))
+            {
+                let names: Vec<&str> = spec.axes.iter().map(|a| a.variable.as_str()).collect();
+                return Err(cx.err(
+                    p.span(),
+                    format!(
+                        "mpc.point: '{k}' is not a scheduling variable (axes: {})",
+                        names.join(", ")
+                    ),
+                ));
+            }
+            let mut values = Vec::new();
+            let mut idx = Vec::new();
+            for a in &spec.axes {
+                let Some(v) = given.get(&a.variable) else {
+                    return Err(cx.err(
+                        p.span(),
+                        format!("mpc.point: missing a value for axis '{}'", a.variable),
+                    ));
+                };
+                let written = *v.get_ref();
+                let si = written * a.factor;
+                let (lo, hi) = (a.breakpoints[0], a.breakpoints[a.breakpoints.len() - 1]);
+                if !si.is_finite() || si < lo - 1e-12 * lo.abs() || si > hi + 1e-12 * hi.abs() {
+                    return Err(cx.err(
+                        v.span(),
+                        format!(
+                            "mpc.point.{} = {written} is outside the grid [{}, {}] {}",
+                            a.variable,
+                            lo / a.factor,
+                            hi / a.factor,
+                            a.unit
+                        ),
+                    ));
+                }
+                let tol = 1e-12 * (1.0 + si.abs());
+                idx.push(a.breakpoints.iter().position(|b| (b - si).abs() <= tol));
+                values.push(si);
+            }
+            let node: Option<Vec<usize>> = idx.into_iter().collect();
+            if node.is_none() && matches!(spec.model, ModelSpec::Linear(_)) {
+                return Err(cx.err(
+                    p.span(),
+                    "mpc.point must be a grid node for a linear model (its matrices are given only there)",
+                ));
+            }
+            // At a node, use the breakpoints themselves (bit-equal to the grid).
+            if let Some(ix) = &node {
+                for ((v, a), &i) in values.iter_mut().zip(&spec.axes).zip(ix) {
+                    *v = a.breakpoints[i];
+                }
+            }
+            (values, node.map(|ix| flat_index(spec, &ix)))
+        }
+    };
+
+    let q = match &m.q {
+        Some(v) => cx.weight("mpc.Q", v, fx)?,
+        None => spec.q.clone(),
+    };
+    let r = match &m.r {
+        Some(v) => cx.weight("mpc.R", v, fu)?,
+        None => spec.r.clone(),
+    };
+
+    let default_tol = {
+        let c = &spec.constraints;
+        let mut scale: f64 = 0.0;
+        for i in 0..c.h.len() {
+            let gmax = (0..c.g.ncols()).fold(0.0f64, |acc, j| acc.max(c.g[(i, j)].abs()));
+            if gmax > 0.0 {
+                scale = scale.max(c.h[i].abs() / gmax);
+            }
+        }
+        if scale > 0.0 {
+            1e-3 * scale
+        } else {
+            1e-3
+        }
+    };
+    let a = m.admm.as_ref();
+    let rho = auto_or(
+        cx,
+        "mpc.admm.rho",
+        a.and_then(|a| a.rho.as_ref()),
+        |v| {
+            v.as_float()
+                .or_else(|| v.as_integer().map(|i| i as f64))
+                .filter(|x| x.is_finite() && *x > 0.0)
+        },
+        "a positive number",
+    )?;
+    let iterations = auto_or(
+        cx,
+        "mpc.admm.iterations",
+        a.and_then(|a| a.iterations.as_ref()),
+        |v| {
+            v.as_integer()
+                .filter(|i| (1..=100_000).contains(i))
+                .map(|i| i as u32)
+        },
+        "an integer from 1 to 100000",
+    )?;
+    let float = |v: Option<&Spanned<f64>>,
+                 what: &str,
+                 default: f64,
+                 ok: &dyn Fn(f64) -> bool,
+                 expected: &str|
+     -> Result<f64, SpecError> {
+        match v {
+            None => Ok(default),
+            Some(s) if ok(*s.get_ref()) => Ok(*s.get_ref()),
+            Some(s) => Err(cx.err(
+                s.span(),
+                format!("{what} = {}: must be {expected}", s.get_ref()),
+            )),
+        }
+    };
+    let sigma = float(
+        a.and_then(|a| a.sigma.as_ref()),
+        "mpc.admm.sigma",
+        1e-6,
+        &|x| x.is_finite() && x >= 0.0,
+        ">= 0",
+    )?;
+    let alpha = float(
+        a.and_then(|a| a.alpha.as_ref()),
+        "mpc.admm.alpha",
+        1.6,
+        &|x| x > 0.0 && x < 2.0,
+        "in (0, 2)",
+    )?;
+    let tolerance = float(
+        a.and_then(|a| a.tolerance.as_ref()),
+        "mpc.admm.tolerance",
+        default_tol,
+        &|x| x.is_finite() && x > 0.0,
+        "> 0",
+    )?;
+    let samples = match a.and_then(|a| a.samples.as_ref()) {
+        None => 200,
+        Some(s) => positive_int(cx, "mpc.admm.samples", s, 10, 100_000)? as usize,
+    };
+    let max_iterations = match a.and_then(|a| a.max_iterations.as_ref()) {
+        None => 100,
+        Some(s) => positive_int(cx, "mpc.admm.max_iterations", s, 1, 100_000)? as u32,
+    };
+    Ok(MpcConfig {
+        horizon,
+        point,
+        node,
+        q,
+        r,
+        admm: AdmmConfig {
+            rho,
+            iterations,
+            sigma,
+            alpha,
+            tolerance,
+            samples,
+            max_iterations,
+        },
+    })
+}
+
+fn flat_index(spec: &Spec, idx: &[usize]) -> usize {
+    spec.axes
+        .iter()
+        .zip(idx)
+        .fold(0, |acc, (a, &i)| acc * a.breakpoints.len() + i)
+}

@@ -1,0 +1,339 @@
+#!/usr/bin/env python3
+"""Times the runtime's fixed-iteration ADMM MPC (and Clarabel) against OSQP on
+the same exported MPC QP instances.
+
+Run from the repository root, after `bash tests/python/venv.sh`,
+`cargo build --release --example mpc_timing` and one export per horizon
+(`gainsched mpc SPEC --export-qp FILE --samples K`):
+
+    target/py-venv/bin/python tests/python/bench_mpc_vs_osqp.py \\
+        --timing-bin target/release/examples/mpc_timing FILE [FILE ...] [--json]
+
+For each export file (format "gainsched-mpc-qp/1", read and validated by
+check_osqp.load_export; a malformed file exits 2):
+
+1. runs `TIMING_BIN FILE`, which prints one JSON object with the per-solve
+   times in nanoseconds (median, min, p95 over the file's instances, cold
+   start) of the runtime's ADMM and of Clarabel, the instance count, the ADMM
+   iteration count and its multiply-adds per iteration and per solve. A
+   missing timing binary exits 2; one that fails or prints no such object
+   exits 1.
+2. sets OSQP up once (upper triangle of H, C, l with -inf for null, u, and
+   q = 0, so that OSQP's cost scaling favours no instance) with polishing
+   off, warm_starting off and otherwise OSQP's defaults (rho 0.1, sigma 1e-6,
+   alpha 1.6, scaling 10, max_iter 4000, adaptive rho every 50 iterations),
+   and picks the loosest eps_abs = eps_rel of the ladder 1e-1, 1e-2, ..., 1e-8
+   at which every instance is "solved" and the worst
+   |u0_osqp - u0_clarabel|_inf over the instances is <= the export's
+   admm.tolerance (the accuracy the ADMM is held to). u0_osqp is
+   u_trim + dU_osqp[0:nu] as OSQP returns it, with no projection onto the
+   input limits (the ADMM's u0 is projected; OSQP's is not). If no eps
+   qualifies, 1e-8 is timed and marked with `*`.
+3. times OSQP at that eps: per instance `update(q=...)` then `solve()`,
+   from a cold start (warm_starting off, and rho put back to its initial
+   value with update_settings(rho=...) before every solve, outside the timed
+   region, so that the adaptive rho of one solve does not carry over to the
+   next; this also makes every solve of an instance take the same path).
+   The time is OSQP's own `info.solve_time` (measured by the C solver around
+   its iteration, excluding the Python binding's overhead); the wall-clock
+   time around `solve()` (perf_counter_ns, including the binding) is shown
+   for reference. Each instance is solved REPEATS times (default 5, in
+   rounds over all instances, garbage collector off); the minimum per
+   instance is kept and the median over instances is reported.
+
+Prints a table per file: horizon N, instances, ADMM iterations, ADMM and
+Clarabel median ns (from the timing program), OSQP's eps, OSQP's median
+solve_time and wall ns, the ratios OSQP/ADMM and Clarabel/ADMM, and the
+multiply-adds per ADMM iteration and solve; `--json` prints the same (and
+more: min and p95, the eps ladder) as one JSON object instead.
+
+It is a benchmark, not a test: it asserts no timing and exits 0 unless
+something broke. The eps choice is deterministic (OSQP's iteration depends
+only on the data and the settings); the times are not. OSQP's builtin
+algebra (QDLDL) is single-threaded, as is the runtime.
+"""
+
+import argparse
+import contextlib
+import gc
+import io
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+sys.dont_write_bytecode = True  # no __pycache__ in the source tree
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from check_osqp import load_all, osqp_data  # noqa: E402
+
+EPS_LADDER = tuple(10.0 ** -k for k in range(1, 9))  # 1e-1 ... 1e-8, loosest first
+DEFAULT_REPEATS = 5
+TIMING_KEYS = ("admm_ns", "clarabel_ns", "instances", "iterations", "macs_per_iteration",
+               "macs_per_solve")
+STAT_KEYS = ("median", "min", "p95")
+PROG = "bench_mpc_vs_osqp.py"
+
+
+def fail(msg, code=1):
+    print(f"{PROG}: {msg}", file=sys.stderr)
+    sys.exit(code)
+
+
+def run_timing(binary, path):
+    """Runs `binary path` and returns its validated JSON object (exits 1 if not)."""
+    out = subprocess.run([binary, path], capture_output=True, text=True)
+    if out.returncode != 0:
+        tail = "\n".join(out.stderr.strip().splitlines()[-20:])
+        fail(f"`{binary} {path}` exited with {out.returncode}:\n{tail}")
+    try:
+        t = json.loads(out.stdout)
+    except ValueError as e:
+        fail(f"`{binary} {path}` printed no JSON object: {e}")
+    problems = []
+    if not isinstance(t, dict):
+        problems.append("not an object")
+    else:
+        for k in TIMING_KEYS:
+            if k not in t:
+                problems.append(f"missing \"{k}\"")
+        for k in ("admm_ns", "clarabel_ns"):
+            v = t.get(k)
+            if k in t and not (isinstance(v, dict)
+                               and all(isinstance(v.get(s), (int, float)) for s in STAT_KEYS)):
+                problems.append(f"\"{k}\" needs numbers median, min, p95")
+    if problems:
+        fail(f"`{binary} {path}` printed an unexpected object: " + "; ".join(problems))
+    return t
+
+
+def stats(xs):
+    xs = np.asarray(xs, dtype=float)
+    return {"median": float(np.median(xs)), "min": float(xs.min()),
+            "p95": float(np.percentile(xs, 95))}
+
+
+class OsqpBench:
+    """One OSQP solver per export, set up once; every solve starts cold."""
+
+    def __init__(self, osqp, e):
+        self.osqp = osqp
+        self.e = e
+        p, a, l, u = osqp_data(e)
+        self.solver = osqp.OSQP()
+        with contextlib.redirect_stdout(io.StringIO()):  # OSQP may print via sys.stdout
+            self.solver.setup(p, np.zeros(p.shape[0]), a, l, u, polishing=False,
+                              warm_starting=False, verbose=False)
+        self.rho0 = self.solver.settings.rho
+
+    def solve(self, q):
+        """Cold solve of one instance: (result, wall ns around solve())."""
+        self.solver.update_settings(rho=self.rho0)
+        self.solver.update(q=q)
+        t0 = time.perf_counter_ns()
+        res = self.solver.solve(raise_error=False)
+        t1 = time.perf_counter_ns()
+        return res, t1 - t0
+
+    def set_eps(self, eps):
+        self.solver.update_settings(eps_abs=eps, eps_rel=eps)
+
+    def accuracy(self, eps):
+        """Worst |u0_osqp - u0_clarabel|_inf, statuses and iterations at eps."""
+        self.set_eps(eps)
+        nu, ut = self.e["nu"], self.e["u_trim"]
+        errs, iters, unsolved = [], [], 0
+        for ins in self.e["instances"]:
+            res, _ = self.solve(ins["q"])
+            if res.info.status_val != self.osqp.SolverStatus.OSQP_SOLVED:
+                unsolved += 1
+            x = np.asarray(res.x, dtype=float)
+            err = np.abs(ut + x[:nu] - ins["clarabel_u0"]).max()
+            errs.append(err if np.isfinite(err) else np.inf)
+            iters.append(res.info.iter)
+        return {"eps": eps, "worst_u0_error": float(max(errs)), "unsolved": unsolved,
+                "iterations_median": float(np.median(iters)), "iterations_max": int(max(iters))}
+
+    def choose_eps(self):
+        tol = self.e["admm"]["tolerance"]
+        ladder = []
+        for eps in EPS_LADDER:
+            a = self.accuracy(eps)
+            a["ok"] = a["unsolved"] == 0 and a["worst_u0_error"] <= tol
+            ladder.append(a)
+            if a["ok"]:
+                return a, ladder
+        return ladder[-1], ladder
+
+    def time(self, eps, repeats):
+        """Min over repeats per instance of solve_time and wall ns."""
+        self.set_eps(eps)
+        qs = [ins["q"] for ins in self.e["instances"]]
+        solve_ns = np.full((repeats, len(qs)), np.inf)
+        wall_ns = np.full((repeats, len(qs)), np.inf)
+        gc_was = gc.isenabled()
+        gc.disable()
+        try:
+            for r in range(repeats):
+                for i, q in enumerate(qs):
+                    res, wall = self.solve(q)
+                    solve_ns[r, i] = res.info.solve_time * 1e9
+                    wall_ns[r, i] = wall
+        finally:
+            if gc_was:
+                gc.enable()
+        return stats(solve_ns.min(axis=0)), stats(wall_ns.min(axis=0))
+
+
+def bench_file(osqp, e, binary, repeats, log):
+    name = os.path.basename(e["path"])
+    log(f"{name}: running {binary} ...")
+    t = run_timing(binary, e["path"])
+    if t["instances"] != len(e["instances"]):
+        log(f"{name}: note: the timing program reports {t['instances']} instances, "
+            f"the file has {len(e['instances'])}")
+    if t["iterations"] != e["admm"]["iterations"]:
+        log(f"{name}: note: the timing program reports {t['iterations']} ADMM iterations, "
+            f"the file records {e['admm']['iterations']}")
+    b = OsqpBench(osqp, e)
+    log(f"{name}: choosing OSQP's eps ...")
+    chosen, ladder = b.choose_eps()
+    log(f"{name}: timing OSQP at eps {chosen['eps']:.0e} ({repeats} repeats) ...")
+    solve_ns, wall_ns = b.time(chosen["eps"], repeats)
+    admm_med = float(t["admm_ns"]["median"])
+    ratio = (lambda x: x / admm_med if admm_med > 0 else None)
+    return {
+        "file": e["path"],
+        "spec": e["spec"],
+        "horizon": e["horizon"],
+        "nx": e["nx"], "nu": e["nu"], "nc": e["nc"],
+        "instances": len(e["instances"]),
+        "admm": {"ns": t["admm_ns"], "iterations": t["iterations"],
+                 "tolerance": e["admm"]["tolerance"],
+                 "macs_per_iteration": t["macs_per_iteration"],
+                 "macs_per_solve": t["macs_per_solve"]},
+        "clarabel": {"ns": t["clarabel_ns"]},
+        "osqp": {"eps": chosen["eps"], "tolerance_met": chosen["ok"],
+                 "worst_u0_error": chosen["worst_u0_error"],
+                 "iterations_median": chosen["iterations_median"],
+                 "iterations_max": chosen["iterations_max"],
+                 "solve_time_ns": solve_ns, "wall_ns": wall_ns, "repeats": repeats,
+                 "ladder": [{k: a[k] for k in ("eps", "worst_u0_error", "unsolved", "ok",
+                                                "iterations_median")} for a in ladder]},
+        "ratio_osqp_admm": ratio(solve_ns["median"]),
+        "ratio_osqp_wall_admm": ratio(wall_ns["median"]),
+        "ratio_clarabel_admm": ratio(float(t["clarabel_ns"]["median"])),
+    }
+
+
+def machine():
+    model = "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return model, os.cpu_count()
+
+
+def fmt_ratio(x):
+    return "-" if x is None else f"{x:.2f}"
+
+
+def finite_or_none(x):
+    """The JSON output: non-finite floats (an OSQP failure) become null."""
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [finite_or_none(v) for v in x]
+    return x
+
+
+def print_table(rows, meta):
+    print(f"machine: {meta['cpu']}, {meta['cores']} cores; OSQP {meta['osqp']} "
+          f"(builtin algebra, single-threaded), numpy {meta['numpy']}, scipy {meta['scipy']}")
+    print(f"1-minute load average: {meta['load_start']:.2f} before, {meta['load_end']:.2f} after "
+          "(other work on the machine skews the times)")
+    print("ADMM, Clarabel: the timing program's median per-solve time over the instances "
+          "(cold start)")
+    print("OSQP: polishing off, warm start off, rho reset before each solve; loosest eps "
+          "with every instance solved and worst |u0_osqp - u0_clarabel|_inf <= admm.tolerance "
+          "(u0_osqp = u_trim + dU[0:nu], not projected); ns = info.solve_time (C solver, "
+          "no Python overhead), wall = perf_counter around solve(); min of "
+          f"{meta['repeats']} repeats per instance, median over instances")
+    print()
+    head = (f"{'N':>3} {'inst':>5} {'ADMM it':>7} {'ADMM ns':>9} {'Clarabel ns':>11} "
+            f"{'OSQP eps':>8} {'OSQP it':>7} {'OSQP ns':>9} {'wall ns':>9} {'OSQP/ADMM':>9} "
+            f"{'Clar/ADMM':>9} {'MAC/it':>7} {'MAC/solve':>9}  file")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        o = r["osqp"]
+        eps = f"{o['eps']:.0e}" + ("" if o["tolerance_met"] else "*")
+        print(f"{r['horizon']:>3} {r['instances']:>5} {r['admm']['iterations']:>7} "
+              f"{r['admm']['ns']['median']:>9.0f} {r['clarabel']['ns']['median']:>11.0f} "
+              f"{eps:>8} {o['iterations_median']:>7.0f} {o['solve_time_ns']['median']:>9.0f} "
+              f"{o['wall_ns']['median']:>9.0f} {fmt_ratio(r['ratio_osqp_admm']):>9} "
+              f"{fmt_ratio(r['ratio_clarabel_admm']):>9} {r['admm']['macs_per_iteration']:>7} "
+              f"{r['admm']['macs_per_solve']:>9}  {os.path.basename(r['file'])}")
+    print()
+    for r in rows:
+        o = r["osqp"]
+        ladder = ", ".join(f"{a['eps']:.0e}: {a['worst_u0_error']:.1e}"
+                           + (f" ({a['unsolved']} unsolved)" if a["unsolved"] else "")
+                           for a in o["ladder"])
+        print(f"N={r['horizon']} {os.path.basename(r['file'])}: admm.tolerance "
+              f"{r['admm']['tolerance']:.2e}; OSQP worst |u0 - u0_clarabel| by eps: {ladder}")
+        if not o["tolerance_met"]:
+            print(f"  * no eps down to {EPS_LADDER[-1]:.0e} met the tolerance; timed at "
+                  f"{o['eps']:.0e}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--timing-bin", required=True, metavar="TIMING_BIN",
+                    help="the timing program, e.g. target/release/examples/mpc_timing")
+    ap.add_argument("--json", action="store_true", help="print one JSON object, not a table")
+    ap.add_argument("--repeats", type=int, default=DEFAULT_REPEATS,
+                    help=f"solves per instance, the minimum is kept (default {DEFAULT_REPEATS})")
+    ap.add_argument("files", nargs="+", metavar="FILE", help="a `gainsched mpc --export-qp` file")
+    args = ap.parse_args()
+    if args.repeats < 1:
+        ap.error("--repeats must be at least 1")
+    binary = os.path.abspath(args.timing_bin)
+    if not (os.path.isfile(binary) and os.access(binary, os.X_OK)):
+        fail(f"timing program {binary} not found or not executable; build it with "
+             "`cargo build --release --example mpc_timing`", code=2)
+    exports = load_all(args.files, PROG)
+
+    import osqp
+    import scipy
+
+    def log(msg):
+        print(msg, file=sys.stderr if args.json else sys.stdout, flush=True)
+
+    load_start = os.getloadavg()[0]
+    rows = [bench_file(osqp, e, binary, args.repeats, log) for e in exports]
+    cpu, cores = machine()
+    meta = {"cpu": cpu, "cores": cores, "osqp": osqp.__version__, "numpy": np.__version__,
+            "scipy": scipy.__version__, "repeats": args.repeats, "load_start": load_start,
+            "load_end": os.getloadavg()[0], "timing_bin": binary}
+    if args.json:
+        json.dump(finite_or_none({"meta": meta, "files": rows}), sys.stdout, indent=1,
+                  allow_nan=False)
+        print()
+    else:
+        print()
+        print_table(rows, meta)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
