@@ -2,7 +2,7 @@
 # The project's test command (README "Test"), run by CI as is. It installs
 # what the tests need (the thumbv7em target, a Python venv with pinned
 # SciPy), then runs every check: format, lints, docs, the no_std build,
-# all Rust tests, and the SciPy cross-check.
+# all Rust tests, the SciPy cross-check and the OSQP check of the MPC.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -43,3 +43,8 @@ cargo test --manifest-path examples/firmware-build/Cargo.toml --target-dir targe
 step "SciPy cross-check"
 bash tests/python/venv.sh
 target/py-venv/bin/python tests/python/check_scipy.py --bin target/release/gainsched
+
+step "MPC: OSQP cross-check of exported QP instances (N = 10 and N = 20)"
+target/release/gainsched mpc schedules/robofly-envelope.toml --export-qp target/mpc-qp-n10.json --samples 200
+target/release/gainsched mpc schedules/robofly-envelope.toml --horizon 20 --export-qp target/mpc-qp-n20.json --samples 200
+target/py-venv/bin/python tests/python/check_osqp.py target/mpc-qp-n10.json target/mpc-qp-n20.json

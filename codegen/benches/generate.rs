@@ -16,6 +16,8 @@ use std::path::Path;
 fn envelope(n: usize) -> Spec {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/robofly-envelope.toml");
     let text = std::fs::read_to_string(&path).expect("shipped spec");
+    // the schedule only: the [mpc] section (last in the file) is benchmarked elsewhere
+    let text = text.split("\n[mpc]").next().unwrap_or(&text).to_string();
     let axis = |lo: f64, hi: f64| {
         let v: Vec<String> = (0..n)
             .map(|i| format!("{:?}", lo + (hi - lo) * i as f64 / (n - 1) as f64))

@@ -24,7 +24,7 @@
 //! z~ = alpha C v~ + (1 - alpha) z
 //! v  = alpha v~ + (1 - alpha) v
 //! z+ = min(z~ + y / rho, b)
-//! y  = y + rho (z~ - z+),   z = z+
+//! y  = y + rho (z~ - z+) = rho (z~ + y / rho - z+),   z = z+
 //! ```
 //!
 //! Its fixed points are exactly the KKT points of the QP above: `rho` and
@@ -220,12 +220,13 @@ impl<T, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX, NU, NC
         }
     }
 
-    /// `true` when the format version matches and the table lengths fit the
-    /// horizon: `kkt_inverse` is `NV x NV`, `state_gain` is `NV x NX`. A
+    /// `true` when the format version matches, `NX`, `NU`, `NC` are all
+    /// positive (an MPC without limits is the LQR) and the table lengths fit
+    /// the horizon: `kkt_inverse` is `NV x NV`, the two gains `NV x NX`. A
     /// `const fn`, so generated code asserts it at compile time.
     #[must_use]
     pub const fn layout_ok(&self) -> bool {
-        if self.format_version != FORMAT_VERSION || NU == 0 {
+        if self.format_version != FORMAT_VERSION || NU == 0 || NX == 0 || NC == 0 {
             return false;
         }
         let Some((nv, _)) = self.dims() else {
@@ -419,7 +420,9 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
                     let zr = s.alpha * cz + one_minus_alpha * *zi;
                     let trial = zr + s.rho_inv * *yi;
                     let znew = if trial > *b { *b } else { trial };
-                    *yi += s.rho * (zr - znew);
+                    // y + rho (zr - znew), written so that an inactive row
+                    // gets exactly 0 (no rounding residue to carry over)
+                    *yi = s.rho * (trial - znew);
                     *zi = znew;
                 }
                 for (vj, vtj) in v_k.iter_mut().zip(vt_k.iter()) {

@@ -262,6 +262,8 @@ def write_spec(path):
     """The shipped spec with the two axes' breakpoints and the name replaced."""
     with open(SHIPPED_SPEC) as f:
         text = f.read()
+    # the SciPy loop designs the schedule only: drop the [mpc] section (last)
+    text = re.split(r"(?m)^\[mpc", text)[0]
     text, n_name = re.subn(r'(?m)^name = ".*"$', f'name = "{SPEC_NAME}"', text)
     axes = iter([toml_list(U_BREAKPOINTS), toml_list(THETA_BREAKPOINTS_DEG)])
     text, n_bp = re.subn(r"(?m)^breakpoints = \[.*\]$",

@@ -1,5 +1,6 @@
 //! A firmware component built from a spec at compile time: the scheduled LQR
-//! step of the RoboFly envelope, `no_std`, no allocation.
+//! step and the constrained MPC step of the RoboFly envelope, `no_std`, no
+//! allocation.
 #![cfg_attr(not(test), no_std)]
 #![deny(clippy::unwrap_used, clippy::indexing_slicing, clippy::panic)]
 
@@ -23,9 +24,58 @@ pub fn control_step(
     schedule::SCHEDULE.control(&s, x, x_ref, u)
 }
 
+/// One MPC step at the spec's operating point (hover): the condensed MPC
+/// with the actuator limits, by the fixed-iteration ADMM, warm-started from
+/// `ws` (keep one per controller). Returns the first input, in volts, which
+/// always satisfies the limits.
+pub fn mpc_step(
+    x: &[f32; schedule::NX],
+    x_ref: &[f32; schedule::NX],
+    ws: &mut schedule::MpcWorkspace,
+    u: &mut [f32; schedule::NU],
+) -> Status {
+    schedule::MPC.solve(x, x_ref, ws, u).status
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mpc_saturates_within_the_limits_and_matches_the_lqr_when_inactive() {
+        let x_ref = schedule::MPC.x_trim;
+        let mut ws = schedule::MpcWorkspace::new();
+        let mut u = [0.0f32; schedule::NU];
+        // small deviation: no limit binds, the MPC is the LQR at hover
+        let mut x = x_ref;
+        x[2] = 0.05;
+        let status = mpc_step(&x, &x_ref, &mut ws, &mut u);
+        assert!(
+            status.is_ok() && !status.contains(Status::LIMITED),
+            "{status:?}"
+        );
+        let mut lqr = [0.0f32; schedule::NU];
+        let node = schedule::NODES / 2;
+        gainsched_runtime::lqr_law(
+            &schedule::K[node],
+            &schedule::U_TRIM[node],
+            &x,
+            &x_ref,
+            &mut lqr,
+        );
+        for (a, b) in u.iter().zip(&lqr) {
+            assert!((a - b).abs() <= 1e-4 * 130.0, "{u:?} vs {lqr:?}");
+        }
+        // a 150 m/s sink: the LQR would ask for 268 V; the MPC stays inside
+        x[5] = -150.0;
+        let status = mpc_step(&x, &x_ref, &mut ws, &mut u);
+        assert!(status.contains(Status::LIMITED), "{status:?}");
+        assert!(schedule::MPC.constraints.is_feasible(&u), "{u:?}");
+        x[0] = f32::NAN;
+        let status = mpc_step(&x, &x_ref, &mut ws, &mut u);
+        assert!(status.contains(Status::FALLBACK), "{status:?}");
+        assert_eq!(u, schedule::MPC.u_trim);
+    }
 
     #[test]
     fn trim_state_gives_trim_input_and_nan_gives_a_safe_one() {

@@ -3,6 +3,7 @@
 
 mod control;
 mod interp;
+mod mpc;
 mod project;
 mod props;
 mod support;

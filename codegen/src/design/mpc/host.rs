@@ -46,6 +46,9 @@ pub struct HostSolution {
     pub detail: String,
     /// Interior-point iterations.
     pub iterations: u32,
+    /// The active-set polish succeeded: `du` solves the KKT system of the
+    /// rows Clarabel found active, to rounding.
+    pub polished: bool,
 }
 
 /// Tolerances of the reference solve: Clarabel's defaults are `1e-8`; the
@@ -60,6 +63,8 @@ pub struct HostSolver {
     a: CscMatrix<f64>,
     b: Vec<f64>,
     nz: usize,
+    h: faer::Mat<f64>,
+    c: faer::Mat<f64>,
 }
 
 fn csc(m: &faer::Mat<f64>, upper_only: bool) -> CscMatrix<f64> {
@@ -90,6 +95,8 @@ impl HostSolver {
             a: csc(&qp.c, false),
             b: qp.upper.clone(),
             nz: qp.nz(),
+            h: qp.h.clone(),
+            c: qp.c.clone(),
         }
     }
 
@@ -128,11 +135,46 @@ impl HostSolver {
             }
             _ => HostStatus::NotSolved,
         };
+        let polish = match status {
+            HostStatus::Solved | HostStatus::AlmostSolved => self.polish(q, &s.z, &s.s),
+            _ => None,
+        };
         Ok(HostSolution {
-            du: s.x.clone(),
+            polished: polish.is_some(),
+            du: polish.unwrap_or_else(|| s.x.clone()),
             status,
             detail: format!("{:?}", s.status),
             iterations: s.iterations,
         })
+    }
+
+    /// Interior-point solutions are accurate to the solver's tolerances
+    /// relative to the data's norms (measured: 2e-5 relative on saturating
+    /// RoboFly states). Polishing, as OSQP does: take the rows where the
+    /// multiplier exceeds the slack as active, solve the equality-constrained
+    /// KKT system `[H C_W'; C_W 0] [U; y] = [-q; b_W]` exactly (LU), and keep
+    /// the result only if it is feasible and its multipliers are `>= 0`.
+    fn polish(&self, q: &[f64], z: &[f64], slack: &[f64]) -> Option<Vec<f64>> {
+        let n = q.len();
+        let w: Vec<usize> = (0..self.nz).filter(|&i| z[i] > slack[i]).collect();
+        let m = n + w.len();
+        let kkt = faer::Mat::from_fn(m, m, |r, c| match (r < n, c < n) {
+            (true, true) => self.h[(r, c)],
+            (true, false) => self.c[(w[c - n], r)],
+            (false, true) => self.c[(w[r - n], c)],
+            (false, false) => 0.0,
+        });
+        let rhs = faer::Mat::from_fn(m, 1, |r, _| if r < n { -q[r] } else { self.b[w[r - n]] });
+        let sol = crate::dense::Lu::new(kkt.as_ref())
+            .ok()?
+            .solve(rhs.as_ref());
+        let x: Vec<f64> = (0..n).map(|i| sol[(i, 0)]).collect();
+        let scale = 1.0 + q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let dual_ok = (n..m).all(|r| sol[(r, 0)] >= -1e-9 * scale);
+        let primal_ok = (0..self.nz).all(|i| {
+            let cx: f64 = (0..n).map(|j| self.c[(i, j)] * x[j]).sum();
+            cx <= self.b[i] + 1e-9 * (1.0 + self.b[i].abs())
+        });
+        (dual_ok && primal_ok && x.iter().all(|v| v.is_finite())).then_some(x)
     }
 }
