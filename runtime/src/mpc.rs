@@ -371,22 +371,33 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
         let s = &self.settings;
         let one_minus_alpha = T::ONE - s.alpha;
         for k in 1..=s.iterations {
-            // rhs = sigma v + C'(rho z - y), stage by stage.
+            // rhs = sigma v + C'(rho z - y), stage by stage (fixed-size
+            // stages, so that the small loops unroll).
             for ((rhs_k, v_k), (z_k, y_k)) in p
                 .rhs
                 .chunks_exact_mut(NU)
                 .zip(p.v.chunks_exact(NU))
                 .zip(p.z.chunks_exact(NC).zip(p.y.chunks_exact(NC)))
             {
-                for (j, (r, vj)) in rhs_k.iter_mut().zip(v_k.iter()).enumerate() {
-                    let mut acc = s.sigma * *vj;
-                    for ((row, zi), yi) in self.stage_rows.iter().zip(z_k.iter()).zip(y_k.iter()) {
-                        if let Some(c) = row.get(j) {
-                            acc += *c * (s.rho * *zi - *yi);
-                        }
-                    }
-                    *r = acc;
+                let (Ok(rhs_k), Ok(v_k), Ok(z_k), Ok(y_k)) = (
+                    <&mut [T; NU]>::try_from(rhs_k),
+                    <&[T; NU]>::try_from(v_k),
+                    <&[T; NC]>::try_from(z_k),
+                    <&[T; NC]>::try_from(y_k),
+                ) else {
+                    continue;
+                };
+                let mut acc = [T::ZERO; NU];
+                for (a, vj) in acc.iter_mut().zip(v_k) {
+                    *a = s.sigma * *vj;
                 }
+                for ((row, zi), yi) in self.stage_rows.iter().zip(z_k).zip(y_k) {
+                    let t = s.rho * *zi - *yi;
+                    for (a, c) in acc.iter_mut().zip(row) {
+                        *a += *c * t;
+                    }
+                }
+                *rhs_k = acc;
             }
             // vt = M rhs + w.
             for ((vt_i, row), wi) in
@@ -394,11 +405,7 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
                     .zip(self.kkt_inverse.chunks_exact(nv))
                     .zip(p.w.iter())
             {
-                let mut acc = *wi;
-                for (m, r) in row.iter().zip(p.rhs.iter()) {
-                    acc += *m * *r;
-                }
-                *vt_i = acc;
+                *vt_i = *wi + dot8(row, p.rhs);
             }
             // Relaxed constraint values, projection, multipliers, primal.
             for ((vt_k, v_k), (z_k, y_k)) in
@@ -406,6 +413,14 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
                     .zip(p.v.chunks_exact_mut(NU))
                     .zip(p.z.chunks_exact_mut(NC).zip(p.y.chunks_exact_mut(NC)))
             {
+                let (Ok(vt_k), Ok(v_k), Ok(z_k), Ok(y_k)) = (
+                    <&[T; NU]>::try_from(vt_k),
+                    <&mut [T; NU]>::try_from(v_k),
+                    <&mut [T; NC]>::try_from(z_k),
+                    <&mut [T; NC]>::try_from(y_k),
+                ) else {
+                    continue;
+                };
                 for (((row, b), zi), yi) in self
                     .stage_rows
                     .iter()
@@ -501,6 +516,25 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
     }
 }
 
+/// `sum_j a_j b_j` over the common length, in eight interleaved partial sums
+/// (lane `l` takes `j = l mod 8`) added pairwise at the end: a fixed order,
+/// so the same bits on every target, and eight independent chains instead
+/// of one, which keeps a pipelined FPU (or a vector unit) busy.
+fn dot8<T: Scalar>(a: &[T], b: &[T]) -> T {
+    let mut acc = [T::ZERO; 8];
+    let (mut ca, mut cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        for ((s, xi), yi) in acc.iter_mut().zip(x).zip(y) {
+            *s += *xi * *yi;
+        }
+    }
+    for ((s, xi), yi) in acc.iter_mut().zip(ca.remainder()).zip(cb.remainder()) {
+        *s += *xi * *yi;
+    }
+    let [a0, a1, a2, a3, a4, a5, a6, a7] = acc;
+    ((a0 + a4) + (a1 + a5)) + ((a2 + a6) + (a3 + a7))
+}
+
 /// Shifts `a` left by one stage of `width` entries; the last stage keeps its
 /// values (the tail of the previous plan is the best guess for the new one).
 fn shift<T: Copy>(a: &mut [T], width: usize) {
@@ -512,6 +546,15 @@ fn shift<T: Copy>(a: &mut [T], width: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dot8_is_the_dot_product() {
+        let a: [f64; 13] = core::array::from_fn(|i| i as f64 + 1.0);
+        let b: [f64; 13] = core::array::from_fn(|i| 2.0 - i as f64);
+        let want: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+        assert_eq!(dot8(&a, &b), want); // small integers: exact in any order
+        assert_eq!(dot8::<f32>(&[], &[]), 0.0);
+    }
 
     #[test]
     fn shift_moves_stages_and_keeps_the_last() {
