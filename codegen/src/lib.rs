@@ -15,5 +15,6 @@ pub mod linearize;
 pub mod lqr_file;
 pub mod model;
 pub mod schedule;
+pub mod sim;
 pub mod spec;
 pub mod trim;

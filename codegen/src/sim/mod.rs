@@ -1,0 +1,3 @@
+//! Closed-loop simulation: the nonlinear plant the generated controllers fly.
+
+pub mod plant;
