@@ -334,6 +334,11 @@ fn main() -> ExitCode {
             .map(|s| s.to_string())
             .or_else(|| info.payload().downcast_ref::<String>().cloned())
             .unwrap_or_default();
+        // `gainsched ... | head`: the reader left; exit quietly like other
+        // Unix tools (128 + SIGPIPE) instead of reporting an internal error.
+        if msg.contains("failed printing to stdout") && msg.contains("Broken pipe") {
+            std::process::exit(141);
+        }
         eprintln!("gainsched: internal error (please report): {msg}");
     }));
     let cli = Cli::parse();
