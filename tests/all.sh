@@ -48,3 +48,6 @@ step "MPC: OSQP cross-check of exported QP instances (N = 10 and N = 20)"
 target/release/gainsched mpc schedules/robofly-envelope.toml --export-qp target/mpc-qp-n10.json --samples 200
 target/release/gainsched mpc schedules/robofly-envelope.toml --horizon 20 --export-qp target/mpc-qp-n20.json --samples 200
 target/py-venv/bin/python tests/python/check_osqp.py target/mpc-qp-n10.json target/mpc-qp-n20.json
+
+step "Cortex-M4F in QEMU: firmware results bit-identical to the host, footprint and instruction counts"
+bash tests/firmware/qemu.sh
