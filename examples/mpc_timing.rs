@@ -71,7 +71,7 @@ fn admm_times(d: &MpcDesign, x0s: &[Vec<f64>]) -> Result<Vec<f64>, String> {
                 let mut mem = run.memory();
                 time_min(|| {
                     mem.reset();
-                    black_box(run.run(black_box(x0), &d.x_trim, mem.as_mut(), None));
+                    black_box(run.run(black_box(x0), &d.x_trim, &mut mem, None));
                 })
             })
             .collect())

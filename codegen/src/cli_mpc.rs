@@ -80,7 +80,7 @@ pub fn run(
     let clar_u = stages(&host.du, &d.u_trim);
     let run = d.runner().map_err(|e| e.to_string())?;
     let mut mem = run.memory();
-    let admm = run.run(&x0, &x_ref, mem.as_mut(), None);
+    let admm = run.run(&x0, &x_ref, &mut mem, None);
     let lqr = d.lqr_input(&dx0);
     let t = &d.tuning;
     if as_json {
@@ -178,7 +178,7 @@ fn export_qp(
         let q = d.qp.linear_term(dx0);
         let host = d.host_solve(dx0).map_err(|e| format!("Clarabel: {e}"))?;
         let mut mem = run.memory();
-        let admm = run.run(&x0, &d.x_trim, mem.as_mut(), None);
+        let admm = run.run(&x0, &d.x_trim, &mut mem, None);
         let admm_du: Vec<f64> = admm
             .sequence
             .iter()

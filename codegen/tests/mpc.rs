@@ -77,7 +77,7 @@ fn without_active_limits_clarabel_and_admm_give_the_lqr_input() {
         let u0: Vec<f64> = (0..3).map(|j| d.u_trim[j] + host.du[j]).collect();
         let x: Vec<f64> = d.x_trim.iter().zip(&dx).map(|(a, b)| a + b).collect();
         let mut mem = run.memory();
-        let a = run.run(&x, &d.x_trim, mem.as_mut(), None);
+        let a = run.run(&x, &d.x_trim, &mut mem, None);
         assert!(
             !a.solve
                 .status
@@ -105,7 +105,7 @@ fn on_1000_random_states_admm_is_within_the_recorded_tolerance_and_feasible() {
     for (dx, (u_ref, active)) in states.iter().zip(&refs) {
         let x: Vec<f64> = d.x_trim.iter().zip(dx).map(|(a, b)| a + b).collect();
         let mut mem = run.memory();
-        let a = run.run(&x, &d.x_trim, mem.as_mut(), None);
+        let a = run.run(&x, &d.x_trim, &mut mem, None);
         assert!(feasible(d, &a.u0), "ADMM input {:?} violates a limit", a.u0);
         assert!(
             feasible(d, u_ref),
@@ -139,7 +139,7 @@ fn warm_start_follows_a_closed_loop_and_keeps_the_limits() {
     let mut dx = dx0.clone();
     for _ in 0..20 {
         let x: Vec<f64> = d.x_trim.iter().zip(&dx).map(|(a, b)| a + b).collect();
-        let a = run.run(&x, &d.x_trim, mem.as_mut(), None);
+        let a = run.run(&x, &d.x_trim, &mut mem, None);
         let host = d.host_solve(&dx).unwrap();
         let u_ref: Vec<f64> = (0..3).map(|j| d.u_trim[j] + host.du[j]).collect();
         assert!(feasible(d, &a.u0));
@@ -161,7 +161,7 @@ fn nan_and_huge_states_give_a_safe_input_and_a_flag() {
     let mut mem = run.memory();
     let mut x = d.x_trim.clone();
     x[0] = f64::NAN;
-    let a = run.run(&x, &d.x_trim, mem.as_mut(), None);
+    let a = run.run(&x, &d.x_trim, &mut mem, None);
     assert_eq!(
         a.u0,
         d.u_trim
@@ -175,7 +175,7 @@ fn nan_and_huge_states_give_a_safe_input_and_a_flag() {
         .contains(Status::NON_FINITE_STATE | Status::FALLBACK));
     for big in [1e30, -3e38, 1e38] {
         let x: Vec<f64> = d.x_trim.iter().map(|v| v + big).collect();
-        let a = run.run(&x, &d.x_trim, mem.as_mut(), None);
+        let a = run.run(&x, &d.x_trim, &mut mem, None);
         assert!(feasible(d, &a.u0), "{big}: {:?}", a.u0);
         assert!(a.u0.iter().all(|v| v.is_finite()));
     }

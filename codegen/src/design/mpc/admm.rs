@@ -16,9 +16,8 @@ pub struct AdmmTables {
     /// `D` per input: `du = D v`, chosen so that the scaled Hessian has a
     /// unit mean diagonal per input.
     pub input_scale: Vec<f64>,
-    /// `E` per stage row: the scaled rows `E G D` have unit Euclidean norm.
-    pub row_scale: Vec<f64>,
-    /// `E G D`, `nc x nu`.
+    /// `E G D`, `nc x nu` (`E` per row: the scaled rows have unit Euclidean
+    /// norm; see [`scaling`]).
     pub stage_rows: Mat<f64>,
     /// `E (h - G u_trim)`, `nc`.
     pub stage_bounds: Vec<f64>,
@@ -114,7 +113,6 @@ pub fn tables(
     }
     Ok(AdmmTables {
         input_scale: d,
-        row_scale: e,
         stage_rows,
         stage_bounds,
         kkt_inverse,
@@ -337,71 +335,70 @@ pub trait AdmmRunner: Send + Sync {
         &self,
         x: &[f64],
         x_ref: &[f64],
-        mem: &mut dyn AnyMemory,
+        mem: &mut HostMemory,
         observe: Option<Observer<'_>>,
     ) -> AdmmRun;
-    /// A cold memory of the right size.
-    fn memory(&self) -> Box<dyn AnyMemory>;
+    /// A cold memory of the right size and precision.
+    fn memory(&self) -> HostMemory;
 }
 
-/// Type-erased [`VecMemory`] of either precision.
-pub trait AnyMemory: Send {
-    /// As `f32` memory, if it is one.
-    fn f32(&mut self) -> Option<&mut VecMemory<f32>>;
-    /// As `f64` memory, if it is one.
-    fn f64(&mut self) -> Option<&mut VecMemory<f64>>;
+/// [`VecMemory`] of the table precision, as a run-time-sized runner needs it.
+#[derive(Debug, Clone)]
+pub enum HostMemory {
+    /// `f32` tables.
+    F32(VecMemory<f32>),
+    /// `f64` tables.
+    F64(VecMemory<f64>),
+}
+
+impl HostMemory {
     /// Forgets the warm start.
-    fn reset(&mut self);
-}
-impl AnyMemory for VecMemory<f32> {
-    fn f32(&mut self) -> Option<&mut VecMemory<f32>> {
-        Some(self)
-    }
-    fn f64(&mut self) -> Option<&mut VecMemory<f64>> {
-        None
-    }
-    fn reset(&mut self) {
-        self.warm = false;
-    }
-}
-impl AnyMemory for VecMemory<f64> {
-    fn f32(&mut self) -> Option<&mut VecMemory<f32>> {
-        None
-    }
-    fn f64(&mut self) -> Option<&mut VecMemory<f64>> {
-        Some(self)
-    }
-    fn reset(&mut self) {
-        self.warm = false;
+    pub fn reset(&mut self) {
+        match self {
+            HostMemory::F32(m) => m.reset(),
+            HostMemory::F64(m) => m.reset(),
+        }
     }
 }
 
-/// Precision-specific access to a type-erased memory.
+/// A table precision the host runner supports.
 pub trait MemoryOf: FromF64 {
-    /// The memory of this precision inside `m`.
-    fn of(m: &mut dyn AnyMemory) -> Option<&mut VecMemory<Self>>;
+    /// Cold memory of this precision.
+    fn cold(nv: usize, nz: usize) -> HostMemory;
+    /// The memory of this precision inside `m`, if it is one.
+    fn of(m: &mut HostMemory) -> Option<&mut VecMemory<Self>>;
 }
 impl MemoryOf for f32 {
-    fn of(m: &mut dyn AnyMemory) -> Option<&mut VecMemory<f32>> {
-        m.f32()
+    fn cold(nv: usize, nz: usize) -> HostMemory {
+        HostMemory::F32(VecMemory::new(nv, nz))
+    }
+    fn of(m: &mut HostMemory) -> Option<&mut VecMemory<f32>> {
+        match m {
+            HostMemory::F32(v) => Some(v),
+            HostMemory::F64(_) => None,
+        }
     }
 }
 impl MemoryOf for f64 {
-    fn of(m: &mut dyn AnyMemory) -> Option<&mut VecMemory<f64>> {
-        m.f64()
+    fn cold(nv: usize, nz: usize) -> HostMemory {
+        HostMemory::F64(VecMemory::new(nv, nz))
+    }
+    fn of(m: &mut HostMemory) -> Option<&mut VecMemory<f64>> {
+        match m {
+            HostMemory::F64(v) => Some(v),
+            HostMemory::F32(_) => None,
+        }
     }
 }
 
 impl<T: MemoryOf, const NX: usize, const NU: usize, const NC: usize> AdmmRunner
     for OwnedMpc<T, NX, NU, NC>
-where
-    VecMemory<T>: AnyMemory,
 {
     fn run(
         &self,
         x: &[f64],
         x_ref: &[f64],
-        mem: &mut dyn AnyMemory,
+        mem: &mut HostMemory,
         mut observe: Option<Observer<'_>>,
     ) -> AdmmRun {
         let mpc = self.mpc();
@@ -443,8 +440,8 @@ where
         }
     }
 
-    fn memory(&self) -> Box<dyn AnyMemory> {
-        Box::new(VecMemory::<T>::new(self.horizon * NU, self.horizon * NC))
+    fn memory(&self) -> HostMemory {
+        T::cold(self.horizon * NU, self.horizon * NC)
     }
 }
 
@@ -461,10 +458,7 @@ fn by_nc<T: MemoryOf, const NU: usize>(
     x_trim: &[f64],
     u_trim: &[f64],
     limits: Limits<'_>,
-) -> Result<Box<dyn AdmmRunner>, MpcError>
-where
-    VecMemory<T>: AnyMemory,
-{
+) -> Result<Box<dyn AdmmRunner>, MpcError> {
     macro_rules! arms {
         ($($nc:literal),*) => {
             match qp.nc {
@@ -484,10 +478,7 @@ pub fn runner<T: MemoryOf>(
     x_trim: &[f64],
     u_trim: &[f64],
     limits: Limits<'_>,
-) -> Result<Box<dyn AdmmRunner>, MpcError>
-where
-    VecMemory<T>: AnyMemory,
-{
+) -> Result<Box<dyn AdmmRunner>, MpcError> {
     if qp.nx > MAX_NX {
         return Err(MpcError::TooLarge {
             nx: qp.nx,

@@ -101,19 +101,14 @@ pub fn condense(d: &QpData<'_>, horizon: usize) -> Result<CondensedQp, MpcError>
     check("R", d.r, nu, nu)?;
     check("P", d.p, nx, nx)?;
     check("G", d.g, nc, nu)?;
-    if d.h.len() != nc || d.u_trim.len() != nu {
-        return Err(MpcError::Shape {
-            matrix: if d.h.len() != nc { "h" } else { "u_trim" },
-            expected: (if d.h.len() != nc { nc } else { nu }, 1),
-            got: (
-                if d.h.len() != nc {
-                    d.h.len()
-                } else {
-                    d.u_trim.len()
-                },
-                1,
-            ),
-        });
+    for (name, v, n) in [("h", d.h, nc), ("u_trim", d.u_trim, nu)] {
+        if v.len() != n {
+            return Err(MpcError::Shape {
+                matrix: name,
+                expected: (n, 1),
+                got: (v.len(), 1),
+            });
+        }
     }
     if !d.h.iter().chain(d.u_trim).all(|v| v.is_finite()) {
         return Err(MpcError::NonFinite {

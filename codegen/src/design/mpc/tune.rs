@@ -183,7 +183,7 @@ fn errors(
                     *slot = if err.is_finite() { err } else { f64::INFINITY };
                 }
             };
-            run.run(&x, x_trim, mem.as_mut(), Some(&mut obs));
+            run.run(&x, x_trim, &mut mem, Some(&mut obs));
             e
         })
         .collect()
