@@ -1,24 +1,41 @@
-//! Exact Euclidean projection onto `{u : G u <= h}` by a primal active-set
-//! method started from a feasible point.
+//! Exact Euclidean projection onto `{u : G u <= h}` by a dual active-set
+//! method (Goldfarb and Idnani 1983, with the identity as Hessian).
 //!
-//! The problem is `min |u - v|^2 subject to G u <= h` for small `NU` and `NC`.
-//! Starting from a feasible `start` (the trim input), every iterate stays
-//! feasible, and the distance to `v` never increases; so when the iteration
-//! limit is reached the last iterate is still a safe answer. One iteration:
+//! The problem is `min |u - v|^2 subject to G u <= h` for small `NU` and
+//! `NC`. The method starts at the unconstrained minimizer `u = v` and keeps
+//! `u = v - G_W^T lambda` with multipliers `lambda >= 0` on a working set `W`
+//! of linearly independent rows that `u` satisfies with equality: `u` is the
+//! projection of `v` onto the face `W`, always closer to `v` than the answer
+//! is. One step:
 //!
-//! 1. with the working set `W` of active rows (linearly independent, at most
-//!    `NU`), split `d = v - u` into its part `p` in the null space of `G_W`
-//!    and the multipliers `mu` of the rest (Gram-Schmidt, done twice, on the
-//!    normalized rows of `G_W`; no square root is needed);
-//! 2. ratio test along `p`: the first row outside `W` that `u + alpha p`
-//!    would cross (smallest index on ties) blocks; step to it and add it;
-//! 3. if nothing blocks, take the full step (now `u` minimizes the distance
-//!    on the face `W`); if every `mu >= 0` this is the projection (KKT);
-//!    otherwise drop the row with the most negative multiplier.
+//! 1. pick the most violated row `p` outside `W` (beyond a rounding
+//!    threshold); if there is none, the KKT conditions hold and `u` is the
+//!    projection;
+//! 2. split the normal `g_p = G_W^T r + z`, `z` orthogonal to the rows of
+//!    `W` (a `|W| x |W|` Gram system, solved by `L D L^T`; no square root);
+//! 3. move `u -= t z`, `lambda_W -= t r`, `lambda_p += t`: the rows of `W`
+//!    stay tight, row `p`'s violation falls, every multiplier stays `>= 0`.
+//!    The full step `t = violation / |z|^2` makes `p` tight and adds it; if a
+//!    multiplier of `W` reaches 0 first, that row is dropped instead and the
+//!    step repeats with the same `p`. If `g_p` is in the span of `W` (`z = 0`),
+//!    only the multipliers move; if none of them can (`r <= 0`), no `u`
+//!    satisfies the rows: the constraints are infeasible.
 //!
-//! At the end the active rows are put exactly on their boundaries by one
-//! minimum-norm correction, and the result is accepted only if
-//! [`InputConstraints::is_feasible`] holds.
+//! Every step either adds a row or drops one, at most `NU` rows are in `W`,
+//! and the distance `|u - v|` never decreases; for the RoboFly polytope
+//! (3 inputs) a projection takes at most 3 or 4 steps. For `NU = 3` this is
+//! the enumeration of active sets of at most 3 rows that a KKT check would
+//! do, visited in the order the violations dictate, so only a few are tried.
+//!
+//! The rows of `W` are then put exactly on their boundaries (one
+//! minimum-norm correction), and the result is accepted only if
+//! [`InputConstraints::is_feasible`] holds. The dual iterates are infeasible
+//! until the end, so when rounding defeats the method (`|v|` so far outside
+//! that `v - G_W^T lambda` cancels, or a badly conditioned degenerate
+//! vertex), [`InputConstraints::project`] falls back to a primal active-set
+//! method started from the feasible `start`, whose iterates all stay
+//! feasible. Neither changes the metric: both project in the Euclidean norm
+//! of the input units (volts for the RoboFly), unweighted.
 
 use crate::constraints::InputConstraints;
 use crate::scalar::{all_finite, dot, norm_inf, Scalar};
@@ -31,13 +48,15 @@ pub enum ProjectionOutcome {
     /// `u` is the projection of `v` (KKT conditions met to rounding); at least
     /// one constraint is active.
     Projected,
-    /// The iteration limit was reached (degenerate data): `u` satisfies the
-    /// constraints and is no farther from `v` than `start`, but is not the
-    /// projection.
+    /// The step limit was reached (degenerate data, never seen in the
+    /// tests): `u` satisfies the constraints and is no farther from `v` than
+    /// `start` (it is `start`, or the last iterate if that is feasible), but
+    /// it is not the projection.
     IterationLimit,
-    /// No answer: `v` is not finite, `start` is not feasible, a constraint
-    /// row is not finite or empty with a negative bound, or rounding broke the
-    /// method (typically for `|v|` near the largest finite value). `u = start`.
+    /// No answer: `v` is not finite, `start` is not feasible, the
+    /// constraints have no common point, a row is not finite, or rounding
+    /// broke the method (typically for `|v|` near the largest finite value).
+    /// `u = start`.
     Failed,
 }
 
@@ -46,17 +65,184 @@ pub enum ProjectionOutcome {
 pub struct Projection {
     /// How it ended.
     pub outcome: ProjectionOutcome,
-    /// Active-set iterations used (0 for [`ProjectionOutcome::Inside`]).
+    /// Steps of the dual active-set method (0 for
+    /// [`ProjectionOutcome::Inside`]).
     pub iterations: usize,
 }
 
-/// The working set: indices of the active rows, in the order they were added.
-struct WorkingSet<const NU: usize> {
+/// The dual method's working set `W`: the active rows (copied, in the order
+/// they were added), their multipliers, and `G_W^T = Q R` by Gram-Schmidt
+/// (`q[k]` orthogonal, not normalized, `inv_dq[k] = 1 / |q_k|^2`; `R` unit
+/// upper triangular, `r[k][j]` for `k < j`). Adding a row extends the
+/// factorization by the split that decided to add it; dropping one
+/// refactors the rest.
+struct Active<T, const NU: usize> {
+    idx: [usize; NU],
+    rows: [[T; NU]; NU],
+    lam: [T; NU],
+    q: [[T; NU]; NU],
+    inv_dq: [T; NU],
+    r: [[T; NU]; NU],
+    len: usize,
+}
+
+/// `a = G_W^T r + z` with `z` orthogonal to the rows of `W`; `c` are the
+/// coordinates of `a - z` on the `q` vectors (the new column of `R` if `a`
+/// is added).
+struct Split<T, const NU: usize> {
+    c: [T; NU],
+    r: [T; NU],
+    z: [T; NU],
+}
+
+impl<T: Scalar, const NU: usize> Active<T, NU> {
+    fn new() -> Self {
+        Active {
+            idx: [0; NU],
+            rows: [[T::ZERO; NU]; NU],
+            lam: [T::ZERO; NU],
+            q: [[T::ZERO; NU]; NU],
+            inv_dq: [T::ZERO; NU],
+            r: [[T::ZERO; NU]; NU],
+            len: 0,
+        }
+    }
+
+    /// Splits `a` against the first `len` rows (one Gram-Schmidt pass).
+    fn split(&self, a: &[T; NU], len: usize) -> Split<T, NU> {
+        let mut c = [T::ZERO; NU];
+        let mut z = *a;
+        for ((qk, w), ck) in self
+            .q
+            .iter()
+            .zip(self.inv_dq.iter())
+            .zip(c.iter_mut())
+            .take(len)
+        {
+            *ck = dot(qk, a) * *w;
+            for (zj, qj) in z.iter_mut().zip(qk.iter()) {
+                *zj -= *ck * *qj;
+            }
+        }
+        // R r = c, back substitution (unit diagonal)
+        let mut r = c;
+        for k in (0..len.min(NU)).rev() {
+            if let Some(rk) = self.r.get(k) {
+                let mut acc = r.get(k).copied().unwrap_or(T::ZERO);
+                for (rkj, rj) in rk.iter().zip(r.iter()).take(len).skip(k + 1) {
+                    acc -= *rkj * *rj;
+                }
+                if let Some(x) = r.get_mut(k) {
+                    *x = acc;
+                }
+            }
+        }
+        Split { c, r, z }
+    }
+
+    /// Appends row `i` (`a = g_i`, split `sp` against the current rows,
+    /// `zz = |sp.z|^2 > 0`) with multiplier `lam`.
+    fn push(&mut self, i: usize, a: &[T; NU], sp: &Split<T, NU>, zz: T, lam: T) {
+        let k = self.len;
+        if let (Some(ix), Some(row), Some(l), Some(q), Some(w)) = (
+            self.idx.get_mut(k),
+            self.rows.get_mut(k),
+            self.lam.get_mut(k),
+            self.q.get_mut(k),
+            self.inv_dq.get_mut(k),
+        ) {
+            *ix = i;
+            *row = *a;
+            *l = lam;
+            *q = sp.z;
+            *w = T::ONE / zz;
+            for (rk, ck) in self.r.iter_mut().zip(sp.c.iter()).take(k) {
+                if let Some(x) = rk.get_mut(k) {
+                    *x = *ck;
+                }
+            }
+            self.len += 1;
+        }
+    }
+
+    /// Removes entry `k` and refactors the rest; `false` if a remaining row
+    /// turns out numerically dependent (a rounding breakdown).
+    fn remove(&mut self, k: usize) -> bool {
+        if k >= self.len {
+            return false;
+        }
+        if let (Some(i), Some(r), Some(l)) = (
+            self.idx.get_mut(k..self.len),
+            self.rows.get_mut(k..self.len),
+            self.lam.get_mut(k..self.len),
+        ) {
+            i.rotate_left(1);
+            r.rotate_left(1);
+            l.rotate_left(1);
+        }
+        self.len -= 1;
+        for j in k..self.len {
+            let Some(a) = self.rows.get(j).copied() else {
+                return false;
+            };
+            let sp = self.split(&a, j);
+            let zz = dot(&sp.z, &sp.z);
+            let independent = zz > T::EPSILON * dot(&a, &a); // false for NaN
+            if !independent {
+                return false;
+            }
+            if let (Some(q), Some(w)) = (self.q.get_mut(j), self.inv_dq.get_mut(j)) {
+                *q = sp.z;
+                *w = T::ONE / zz;
+            }
+            for (rk, ck) in self.r.iter_mut().zip(sp.c.iter()).take(j) {
+                if let Some(x) = rk.get_mut(j) {
+                    *x = *ck;
+                }
+            }
+        }
+        true
+    }
+
+    /// The minimum-norm `delta` with `G_W delta = res` (`res[k]` for the
+    /// `k`-th row of `W`): `delta = sum_k y_k / |q_k|^2 q_k` with
+    /// `R^T y = res`.
+    fn min_norm(&self, res: &[T; NU]) -> [T; NU] {
+        let mut y = [T::ZERO; NU];
+        for k in 0..self.len.min(NU) {
+            let mut acc = res.get(k).copied().unwrap_or(T::ZERO);
+            for (rj, yj) in self.r.iter().zip(y.iter()).take(k) {
+                acc -= rj.get(k).copied().unwrap_or(T::ZERO) * *yj;
+            }
+            if let Some(yk) = y.get_mut(k) {
+                *yk = acc;
+            }
+        }
+        let mut delta = [T::ZERO; NU];
+        for ((qk, w), yk) in self
+            .q
+            .iter()
+            .zip(self.inv_dq.iter())
+            .zip(y.iter())
+            .take(self.len)
+        {
+            let f = *yk * *w;
+            for (d, qj) in delta.iter_mut().zip(qk.iter()) {
+                *d += f * *qj;
+            }
+        }
+        delta
+    }
+}
+
+/// The primal method's working set: indices of the active rows, in the
+/// order they were added.
+struct PrimalSet<const NU: usize> {
     idx: [usize; NU],
     len: usize,
 }
 
-impl<const NU: usize> WorkingSet<NU> {
+impl<const NU: usize> PrimalSet<NU> {
     fn rows(&self) -> &[usize] {
         self.idx.get(..self.len).unwrap_or(&[])
     }
@@ -92,7 +278,7 @@ impl<T: Scalar, const NU: usize> Factor<T, NU> {
     /// Factors the rows `ws` of `g`; `None` if one is numerically in the span
     /// of the previous ones (the ratio test never adds such a row, so this is
     /// a rounding breakdown).
-    fn new<const NC: usize>(g: &[[T; NU]; NC], ws: &WorkingSet<NU>) -> Option<Self> {
+    fn new<const NC: usize>(g: &[[T; NU]; NC], ws: &PrimalSet<NU>) -> Option<Self> {
         let mut f = Factor {
             q: [[T::ZERO; NU]; NU],
             r: [[T::ZERO; NU]; NU],
@@ -192,32 +378,250 @@ impl<T: Scalar, const NU: usize> Factor<T, NU> {
     }
 }
 
+/// How the dual method ended, with its step count; `u` is written only for
+/// `Inside` and `Projected` (and then passes the feasibility test).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Dual {
+    Inside,
+    Projected(usize),
+    Failed(usize),
+}
+
 impl<T: Scalar, const NU: usize, const NC: usize> InputConstraints<T, NU, NC> {
-    /// Iteration limit of [`InputConstraints::project`]: `3 (NC + NU) + 4`.
+    /// Step limit of [`InputConstraints::project`]: `3 (NC + NU) + 4`.
     ///
-    /// Each iteration adds a row (a blocking step) or ends on a face (then
-    /// stops or drops a row). Steps of positive length strictly decrease the
-    /// distance to `v`, so a working set is never revisited after one; only a
-    /// run of zero-length steps at a degenerate vertex could cycle (never
-    /// seen in the tests), and the limit bounds that too. Active-set methods
-    /// have no polynomial bound in general, and `NC + NU` is not one: started
-    /// at a vertex where most rows
-    /// are tight, zero-length steps add and drop rows (the tests' degenerate
-    /// random polytopes reach 33 iterations for `NU = 6, NC = 16`, i.e.
-    /// `1.5 (NC + NU)`, against a limit of 70). From an interior start, as the
-    /// trim input of [`crate::Schedule::control`] is, the RoboFly polytope
-    /// needs at most 6-7. Reaching the limit is reported
-    /// ([`ProjectionOutcome::IterationLimit`]), with a feasible `u`.
+    /// Each step adds a row or drops one; a row is added at most once
+    /// between two strict increases of the distance `|u - v|`, so in exact
+    /// arithmetic the method ends; the limit bounds what rounding might do
+    /// at degenerate vertices (the tests' degenerate random polytopes, 90 %
+    /// of the rows tight at one vertex, stay far below it). Reaching it is
+    /// reported ([`ProjectionOutcome::IterationLimit`]), with a feasible `u`.
     pub const MAX_ITERATIONS: usize = 3 * (NC + NU) + 4;
 
-    /// Writes into `u` the Euclidean projection of `v` onto `{u : G u <= h}`,
-    /// starting from the feasible point `start` (see the module docs).
+    /// Writes into `u` the Euclidean projection of `v` onto `{u : G u <= h}`
+    /// (see the module docs); `start` is the answer when there is none.
     ///
     /// Deterministic, allocation-free, at most [`Self::MAX_ITERATIONS`]
-    /// iterations of `O(NU^2 (NU + NC))` flops. Unless the outcome is
+    /// steps of `O(NU^3 + NU NC)` flops. `start` must satisfy
+    /// [`InputConstraints::is_feasible`] (else the outcome is
+    /// [`ProjectionOutcome::Failed`]). Unless the outcome is
     /// [`ProjectionOutcome::Failed`] (then `u = start`), `u` passes
     /// [`InputConstraints::is_feasible`].
     pub fn project(&self, v: &[T; NU], start: &[T; NU], u: &mut [T; NU]) -> Projection {
+        let done = |outcome, iterations| Projection {
+            outcome,
+            iterations,
+        };
+        if !all_finite(v) || !self.is_feasible(start) {
+            *u = *start;
+            return done(ProjectionOutcome::Failed, 0);
+        }
+        match self.project_dual(v, u) {
+            Dual::Inside => done(ProjectionOutcome::Inside, 0),
+            Dual::Projected(n) => done(ProjectionOutcome::Projected, n),
+            Dual::Failed(n) => {
+                let mut p = self.project_primal(v, start, u);
+                p.iterations += n;
+                p
+            }
+        }
+    }
+
+    /// The dual active-set method of the module docs, without a fallback.
+    /// `Inside` and `Projected` write `u` (which then passes
+    /// [`InputConstraints::is_feasible`]); `Limit` writes the last iterate,
+    /// which the caller must check; `Failed` leaves `u` unspecified.
+    pub(crate) fn project_dual(&self, v: &[T; NU], u: &mut [T; NU]) -> Dual {
+        // Residuals at v, computed as `contains_strictly` does. A NaN in `v`
+        // makes no row pass, none count as violated and the final check
+        // fail; an infinity gives an infinite step: `Failed` either way,
+        // without a separate test on the path every control step takes.
+        let mut res = [T::ZERO; NC];
+        let mut inside = true;
+        for ((ri, row), hi) in res.iter_mut().zip(self.g.iter()).zip(self.h.iter()) {
+            *ri = dot(row, v) - *hi;
+            inside &= *ri <= T::ZERO;
+        }
+        if inside {
+            *u = *v;
+            return Dual::Inside;
+        }
+
+        // Row i counts as violated when its residual exceeds
+        // `8 eps (|h_i| + |g_i|_1 (1 + |u|_inf))`: the rounding level of
+        // the terms it is made of.
+        let kappa = T::from_f32(8.0) * T::EPSILON;
+        let mut th_h = [T::ZERO; NC];
+        let mut th_g = [T::ZERO; NC];
+        for ((a, b), (row, hi)) in th_h
+            .iter_mut()
+            .zip(th_g.iter_mut())
+            .zip(self.g.iter().zip(self.h.iter()))
+        {
+            *a = kappa * hi.abs();
+            *b = kappa * row.iter().fold(T::ZERO, |s, c| s + c.abs());
+        }
+        // Row flags: in W, or (until W grows) implied by W to rounding.
+        const IN_W: u8 = 1;
+        const IMPLIED: u8 = 2;
+        let mut flags = [0u8; NC];
+        let mut x = *v;
+        let mut ws = Active::<T, NU>::new();
+        let mut iterations = 0;
+        loop {
+            let size = T::ONE + norm_inf(&x);
+            let mut pick = None;
+            let mut worst = T::ZERO;
+            for (i, (ri, (f, (a, b)))) in res
+                .iter()
+                .zip(flags.iter().zip(th_h.iter().zip(th_g.iter())))
+                .enumerate()
+            {
+                if *f == 0 && *ri > *a + *b * size && *ri > worst {
+                    worst = *ri;
+                    pick = Some(i);
+                }
+            }
+            let Some(p) = pick else {
+                break;
+            };
+            let (Some(gp), Some(hp)) = (self.g.get(p), self.h.get(p)) else {
+                return Dual::Failed(iterations);
+            };
+            // Add p: steps until it is tight (full step), found implied by W,
+            // or found infeasible.
+            let mut lam_p = T::ZERO;
+            let mut viol = worst;
+            loop {
+                iterations += 1;
+                if iterations > Self::MAX_ITERATIONS {
+                    return Dual::Failed(iterations - 1);
+                }
+                let sp = ws.split(gp, ws.len);
+                let zz = dot(&sp.z, &sp.z);
+                let independent = zz > T::from_f32(64.0) * T::EPSILON * T::EPSILON * dot(gp, gp);
+                let dependent = ws.len >= NU || !independent;
+                // Largest dual step: the first multiplier of W to reach 0.
+                let mut t_dual = None;
+                let mut drop = 0;
+                for (k, (lk, rk)) in ws.lam.iter().zip(sp.r.iter()).take(ws.len).enumerate() {
+                    if *rk > T::ZERO {
+                        let t = *lk / *rk;
+                        if t_dual.is_none_or(|b| t < b) {
+                            t_dual = Some(t);
+                            drop = k;
+                        }
+                    }
+                }
+                let (t, full) = if dependent {
+                    match t_dual {
+                        Some(t) => (t, false),
+                        None => {
+                            // g_p is a non-positive combination of W: p
+                            // cannot be made tight. Implied by W if violated
+                            // only to rounding, else no point satisfies all.
+                            let n1 = gp.iter().fold(T::ZERO, |s, c| s + c.abs());
+                            let slack = T::FEASIBILITY_TOL
+                                * T::from_f32(0.125)
+                                * (T::ONE + hp.abs() + n1 * size);
+                            if viol <= slack {
+                                if let Some(f) = flags.get_mut(p) {
+                                    *f = IMPLIED;
+                                }
+                                break;
+                            }
+                            return Dual::Failed(iterations);
+                        }
+                    }
+                } else {
+                    let t_full = viol / zz;
+                    match t_dual {
+                        Some(t) if t < t_full => (t, false),
+                        _ => (t_full, true),
+                    }
+                };
+                if !t.is_finite() {
+                    return Dual::Failed(iterations);
+                }
+                for (lk, rk) in ws.lam.iter_mut().zip(sp.r.iter()).take(ws.len) {
+                    *lk = (*lk - t * *rk).max_of(T::ZERO);
+                }
+                lam_p += t;
+                if !dependent {
+                    for (xj, zj) in x.iter_mut().zip(sp.z.iter()) {
+                        *xj -= t * *zj;
+                    }
+                    viol -= t * zz;
+                }
+                if full {
+                    for f in flags.iter_mut() {
+                        *f &= IN_W;
+                    }
+                    if let Some(f) = flags.get_mut(p) {
+                        *f = IN_W;
+                    }
+                    ws.push(p, gp, &sp, zz, lam_p);
+                    break;
+                }
+                if let Some(f) = ws.idx.get(drop).and_then(|&i| flags.get_mut(i)) {
+                    *f = 0;
+                }
+                if !ws.remove(drop) {
+                    return Dual::Failed(iterations);
+                }
+            }
+            for ((ri, row), hi) in res.iter_mut().zip(self.g.iter()).zip(self.h.iter()) {
+                *ri = dot(row, &x) - *hi;
+            }
+        }
+        // Put the rows of W exactly on their boundaries (the steps leave them
+        // off by the rounding of z): the minimum-norm correction. At a
+        // degenerate vertex it can push a tight row outside W past the
+        // tolerance; then the uncorrected iterate is kept if it passes.
+        let mut rw = [T::ZERO; NU];
+        for (r, &i) in rw.iter_mut().zip(ws.idx.iter()).take(ws.len) {
+            *r = res.get(i).copied().unwrap_or(T::ZERO);
+        }
+        let delta = ws.min_norm(&rw);
+        let mut polished = x;
+        for (xj, dj) in polished.iter_mut().zip(delta.iter()) {
+            *xj -= *dj;
+        }
+        if self.is_feasible(&polished) {
+            *u = polished;
+            return Dual::Projected(iterations);
+        }
+        if !self.is_feasible(&x) {
+            return Dual::Failed(iterations);
+        }
+        *u = x;
+        Dual::Projected(iterations)
+    }
+
+    /// The primal active-set method, started from the feasible `start`
+    /// (the fallback of [`InputConstraints::project`] when the dual method
+    /// cannot certify its answer): every iterate stays feasible and the
+    /// distance to `v` never increases. One iteration:
+    ///
+    /// 1. with the working set `W` of active rows (linearly independent, at
+    ///    most `NU`), split `d = v - u` into its part `p` in the null space of
+    ///    `G_W` and the multipliers `mu` of the rest (Gram-Schmidt, done twice,
+    ///    on the normalized rows of `G_W`);
+    /// 2. ratio test along `p`: the first row outside `W` that `u + alpha p`
+    ///    would cross (smallest index on ties) blocks; step to it and add it;
+    /// 3. if nothing blocks, take the full step; if every `mu >= 0` this is
+    ///    the projection (KKT); otherwise drop the row with the most negative
+    ///    multiplier.
+    ///
+    /// At the end the active rows are put exactly on their boundaries by one
+    /// minimum-norm correction, and the result is accepted only if
+    /// [`InputConstraints::is_feasible`] holds.
+    pub(crate) fn project_primal(
+        &self,
+        v: &[T; NU],
+        start: &[T; NU],
+        u: &mut [T; NU],
+    ) -> Projection {
         let failed = |iterations| Projection {
             outcome: ProjectionOutcome::Failed,
             iterations,
@@ -265,7 +669,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> InputConstraints<T, NU, NC> {
         let mu_tol = T::from_f32(16.0) * eps * scale;
         let dir_tol = T::from_f32(4.0) * T::from_f32(NU as f32) * eps;
 
-        let mut ws = WorkingSet::<NU> {
+        let mut ws = PrimalSet::<NU> {
             idx: [0; NU],
             len: 0,
         };
@@ -365,6 +769,236 @@ impl<T: Scalar, const NU: usize, const NC: usize> InputConstraints<T, NU, NC> {
                 ProjectionOutcome::IterationLimit
             },
             iterations,
+        }
+    }
+}
+
+// Test code: indexing and panics are how a failed check reports.
+#[cfg(test)]
+#[allow(clippy::indexing_slicing, clippy::panic)]
+mod tests {
+    //! The dual method alone (no primal fallback) against an independent
+    //! f64 enumeration of every active set of at most `NU` rows.
+    extern crate std;
+    use super::*;
+    use std::vec::Vec;
+
+    /// SplitMix64.
+    struct Rng(u64);
+    impl Rng {
+        fn unit(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.unit()
+        }
+    }
+
+    /// The RoboFly rows in the order the generator emits them (volts).
+    fn robofly<T: Scalar>() -> InputConstraints<T, 3, 6> {
+        let g = [
+            [-1.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 1.0],
+            [1.0, 1.0, -1.0],
+            [1.0, -1.0, 1.0],
+            [1.0, -1.0, -1.0],
+        ];
+        InputConstraints {
+            g: g.map(|r| r.map(T::from_f32)),
+            h: [0.0, 250.0, 250.0, 250.0, 250.0, 250.0].map(T::from_f32),
+        }
+    }
+
+    /// Every subset of at most 3 rows: the equality-constrained projection
+    /// (Cramer's rule on the Gram system, in f64), kept if its multipliers
+    /// are >= 0 and it is feasible; the closest such point.
+    fn brute_force(c: &InputConstraints<f64, 3, 6>, v: &[f64; 3]) -> [f64; 3] {
+        let res: Vec<f64> = (0..6).map(|i| dot(&c.g[i], v) - c.h[i]).collect();
+        let mut best: Option<(f64, [f64; 3])> = None;
+        for mask in 0u32..64 {
+            let s: Vec<usize> = (0..6).filter(|i| mask >> i & 1 == 1).collect();
+            if s.len() > 3 {
+                continue;
+            }
+            let m = s.len();
+            let mut a = [[0.0f64; 4]; 3];
+            for k in 0..m {
+                for l in 0..m {
+                    a[k][l] = dot(&c.g[s[k]], &c.g[s[l]]);
+                }
+                a[k][3] = res[s[k]];
+            }
+            // Gauss-Jordan with partial pivoting on the m x m block
+            let mut ok = true;
+            for col in 0..m {
+                let p = (col..m)
+                    .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
+                    .unwrap_or(col);
+                if a[p][col].abs() < 1e-9 {
+                    ok = false;
+                    break;
+                }
+                a.swap(col, p);
+                for r in 0..m {
+                    if r != col {
+                        let f = a[r][col] / a[col][col];
+                        let pivot = a[col];
+                        for (x, y) in a[r].iter_mut().zip(pivot) {
+                            *x -= f * y;
+                        }
+                    }
+                }
+            }
+            if !ok {
+                continue;
+            }
+            let lam: Vec<f64> = (0..m).map(|k| a[k][3] / a[k][k]).collect();
+            if lam.iter().any(|l| *l < -1e-9) {
+                continue;
+            }
+            let mut u = *v;
+            for (k, &i) in s.iter().enumerate() {
+                for (uj, gij) in u.iter_mut().zip(c.g[i]) {
+                    *uj -= lam[k] * gij;
+                }
+            }
+            if (0..6).any(|i| dot(&c.g[i], &u) - c.h[i] > 1e-9 * (1.0 + c.h[i].abs())) {
+                continue;
+            }
+            let d: f64 = (0..3).map(|j| (u[j] - v[j]).powi(2)).sum();
+            if best.is_none_or(|(b, _)| d < b) {
+                best = Some((d, u));
+            }
+        }
+        best.map_or([f64::NAN; 3], |(_, u)| u)
+    }
+
+    /// Random points, a third near the apex (250, 0, 0) where five rows
+    /// meet, and points exactly on vertices, edges and faces.
+    fn points(rng: &mut Rng, n: usize) -> Vec<[f64; 3]> {
+        let mut p: Vec<[f64; 3]> = (0..n)
+            .map(|k| match k % 3 {
+                0 => [
+                    rng.range(200.0, 600.0),
+                    rng.range(-20.0, 20.0),
+                    rng.range(-20.0, 20.0),
+                ],
+                _ => [0, 1, 2].map(|_| rng.range(-600.0, 600.0)),
+            })
+            .collect();
+        p.extend([
+            [250.0, 0.0, 0.0],
+            [400.0, 0.0, 0.0],
+            [0.0, 250.0, 0.0],
+            [0.0, 0.0, -250.0],
+            [0.0, 0.0, 0.0],
+            [-50.0, 400.0, 400.0],
+            [125.0, 125.0, 0.0],
+            [300.0, 150.0, 0.0],
+            [267.8404, -7.645567, 0.0],
+            [1e12, -1e12, 3e11],
+        ]);
+        p
+    }
+
+    #[test]
+    fn dual_method_matches_brute_force_on_the_robofly_polytope() {
+        let c64 = robofly::<f64>();
+        let c32 = robofly::<f32>();
+        let mut rng = Rng(61);
+        let (mut worst32, mut max_it) = (0.0f64, 0);
+        for v in points(&mut rng, 3000) {
+            let want = brute_force(&c64, &v);
+            let scale = 1.0 + v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let mut u = [0.0; 3];
+            let out = c64.project_dual(&v, &mut u);
+            match out {
+                Dual::Projected(it) => max_it = max_it.max(it),
+                Dual::Inside => {}
+                Dual::Failed(_) => panic!("{out:?} for {v:?}"),
+            }
+            assert!(c64.is_feasible(&u));
+            let err = (0..3).fold(0.0f64, |m, j| m.max((u[j] - want[j]).abs()));
+            assert!(err <= 1e-9 * scale, "{v:?}: {u:?} vs {want:?}");
+            // f32: the same certificate, to f32 rounding. Far outside (here
+            // 1e12 V) `u = v - G_W^T lambda` cancels in f32 beyond what the
+            // final check accepts; `project` then falls back to the primal
+            // method (tested in tests/runtime/project.rs).
+            if scale > 1e6 {
+                continue;
+            }
+            let v32 = v.map(|x| x as f32);
+            let mut u32 = [0.0f32; 3];
+            let out = c32.project_dual(&v32, &mut u32);
+            assert!(
+                matches!(out, Dual::Projected(_) | Dual::Inside),
+                "f32 {out:?} for {v32:?}"
+            );
+            assert!(c32.is_feasible(&u32));
+            let want32 = brute_force(&c64, &v32.map(f64::from));
+            let err = (0..3).fold(0.0f64, |m, j| m.max((f64::from(u32[j]) - want32[j]).abs()));
+            worst32 = worst32.max(err / scale);
+            assert!(err <= 2e-6 * scale, "f32 {v32:?}: {u32:?} vs {want32:?}");
+        }
+        // 3 inputs: a few steps, far from the limit
+        assert!(max_it <= 6, "max steps {max_it}");
+        std::eprintln!("dual f32: worst relative distance to the f64 projection {worst32:e}");
+    }
+
+    #[test]
+    fn dual_method_reports_infeasible_and_non_finite_data() {
+        let mut u = [7.0f64; 2];
+        // u_0 <= 0 and u_0 >= 1: no common point
+        let c = InputConstraints {
+            g: [[1.0, 0.0], [-1.0, 0.0]],
+            h: [0.0, -1.0],
+        };
+        assert!(matches!(
+            c.project_dual(&[3.0, 0.0], &mut u),
+            Dual::Failed(_)
+        ));
+        // 0 u <= -1
+        let c = InputConstraints {
+            g: [[0.0, 0.0], [1.0, 0.0]],
+            h: [-1.0, 5.0],
+        };
+        assert!(matches!(
+            c.project_dual(&[3.0, 0.0], &mut u),
+            Dual::Failed(_)
+        ));
+        // duplicate rows: one of them active
+        let c = InputConstraints {
+            g: [[1.0, 1.0], [1.0, 1.0], [2.0, 2.0]],
+            h: [1.0, 1.0, 2.0],
+        };
+        assert_eq!(c.project_dual(&[3.0, 2.0], &mut u), Dual::Projected(1));
+        assert_eq!(u, [1.0, 0.0]);
+        let r = robofly::<f32>();
+        let mut u = [0.0f32; 3];
+        for v in [
+            [f32::NAN, 0.0, 0.0],
+            [0.0, f32::INFINITY, 0.0],
+            [f32::NEG_INFINITY, 0.0, 0.0],
+        ] {
+            assert!(
+                matches!(r.project_dual(&v, &mut u), Dual::Failed(_)),
+                "{v:?}"
+            );
+        }
+        // near the largest f32: certified or failed, never a wrong answer
+        for v in [
+            [3e38f32, -3e38, 3e38],
+            [f32::MAX, 0.0, 0.0],
+            [-1e30, 1e30, 0.0],
+        ] {
+            if let Dual::Projected(_) = r.project_dual(&v, &mut u) {
+                assert!(r.is_feasible(&u), "{v:?} -> {u:?}");
+            }
         }
     }
 }

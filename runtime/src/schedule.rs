@@ -4,7 +4,7 @@
 use crate::constraints::InputConstraints;
 use crate::interp::{blend_mat, blend_vec, Stencil};
 use crate::law::feedback;
-use crate::project::ProjectionOutcome;
+use crate::project::{Dual, ProjectionOutcome};
 use crate::scalar::{all_finite, Scalar};
 use crate::status::Status;
 use crate::FORMAT_VERSION;
@@ -188,17 +188,24 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NS: usize, const NC: usi
             status |= Status::NON_FINITE_STATE | Status::FALLBACK;
             return status | self.safe_trim(&st, &u_tr, u);
         }
-        if self.constraints.contains_strictly(&v) {
-            *u = v;
-            return status;
-        }
+        // The dual projection needs no start: the trim input is only the
+        // fallback, computed when the dual method cannot certify its answer
+        // (rounding trouble), or to report a table whose trims are infeasible.
+        let projected = match self.constraints.project_dual(&v, u) {
+            Dual::Inside => return status,
+            Dual::Projected(_) => true,
+            Dual::Failed(_) => false,
+        };
         let mut start = [T::ZERO; NU];
         let trim_status = self.safe_trim(&st, &u_tr, &mut start);
         if !trim_status.is_empty() {
             *u = start;
             return status | Status::FALLBACK | trim_status;
         }
-        match self.constraints.project(&v, &start, u).outcome {
+        if projected {
+            return status | Status::LIMITED;
+        }
+        match self.constraints.project_primal(&v, &start, u).outcome {
             ProjectionOutcome::Inside => {}
             ProjectionOutcome::Projected => status |= Status::LIMITED,
             ProjectionOutcome::IterationLimit => status |= Status::LIMITED | Status::INEXACT,

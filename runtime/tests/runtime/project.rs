@@ -348,3 +348,32 @@ fn degenerate_and_bad_inputs_are_handled() {
         assert!(c32.is_feasible(&u), "{pr:?} {u:?}");
     }
 }
+
+#[test]
+fn far_outside_points_are_projected_in_f32() {
+    // |v| >> the polytope: the dual method's u = v - G_W^T lambda cancels
+    // in f32 and its answer fails the final check; the primal fallback,
+    // started from the feasible trim, still returns the projection. The
+    // reference is the f64 projection (the brute force's tolerances scale
+    // with |v| and are too loose here), checked for its KKT conditions.
+    let c32 = robofly(|x| x as f32);
+    let c64 = robofly(|x| x);
+    let (g, h) = robofly_g();
+    let g: Vec<Vec<f64>> = g.iter().map(|r| r.to_vec()).collect();
+    for v in [[1e12f32, -1e12, 3e11], [-1e9, 2e9, -5e8], [3e7, 1e3, -2e7]] {
+        let mut u = [0.0f32; 3];
+        let pr = c32.project(&v, &[129.19, 0.0, 0.0], &mut u);
+        assert_eq!(pr.outcome, ProjectionOutcome::Projected, "{v:?}");
+        assert!(c32.is_feasible(&u));
+        let v64 = v.map(f64::from);
+        let mut want = [0.0f64; 3];
+        let pr = c64.project(&v64, &[129.19, 0.0, 0.0], &mut want);
+        assert_eq!(pr.outcome, ProjectionOutcome::Projected);
+        assert!(rel_violation(&g, &h, &want) <= 1e-12);
+        let err = u
+            .iter()
+            .zip(&want)
+            .fold(0.0f64, |m, (a, b)| m.max((f64::from(*a) - b).abs()));
+        assert!(err <= 1e-3, "{v:?}: {u:?} vs {want:?}");
+    }
+}
