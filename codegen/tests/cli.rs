@@ -325,7 +325,7 @@ fn generate_writes_module_json_and_report() {
 fn generate_bad_spec_is_one_located_line_and_writes_nothing() {
     let spec = scratch(
         "bad-spec.toml",
-        &std::fs::read_to_string(schedules("robofly-hover.toml"))
+        &std::fs::read_to_string(schedules("robofly-hover-si.toml"))
             .unwrap()
             .replace("[0.0]", "[1.0, 0.0]"),
     );
@@ -338,7 +338,7 @@ fn generate_bad_spec_is_one_located_line_and_writes_nothing() {
         out.to_str().unwrap(),
     ]));
     assert!(
-        e.contains("bad-spec.toml:19:15: axis 'u': breakpoints must be strictly increasing"),
+        e.contains("bad-spec.toml:20:15: axis 'u': breakpoints must be strictly increasing"),
         "{e}"
     );
     assert!(!out.exists(), "nothing is written for a bad spec");

@@ -66,12 +66,12 @@ fn spec_error(text: &str) -> String {
         .to_string()
 }
 
-const HOVER: &str = include_str!("../../schedules/robofly-hover.toml");
+const HOVER: &str = include_str!("../../schedules/robofly-hover-si.toml");
 
 #[test]
 fn unknown_key_is_located() {
     let e = spec_error(&HOVER.replace("rate = \"continuous\"", "rate = \"continuous\"\nrat = 3"));
-    assert!(e.starts_with("bad.toml:7:1: unknown field `rat`"), "{e}");
+    assert!(e.starts_with("bad.toml:8:1: unknown field `rat`"), "{e}");
 }
 
 #[test]
@@ -84,7 +84,7 @@ fn missing_field_is_named() {
 fn non_increasing_axis_is_located() {
     let e = spec_error(&HOVER.replace("breakpoints = [0.0]", "breakpoints = [0.0, 0.5, 0.5]"));
     assert!(
-        e.starts_with("bad.toml:19:15: axis 'u': breakpoints must be strictly increasing"),
+        e.starts_with("bad.toml:20:15: axis 'u': breakpoints must be strictly increasing"),
         "{e}"
     );
 }

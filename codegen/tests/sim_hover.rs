@@ -2,7 +2,7 @@
 //! against the linear prediction of the design.
 //!
 //! Reference: near hover the nonlinear plant under the paper's single gain
-//! (`schedules/robofly-hover.toml`, CARE design) run at 1 kHz must follow
+//! (`schedules/robofly-hover-si.toml`, CARE design) run at 1 kHz must follow
 //! `x_{k+1} = (A_d - B_d K) x_k`, with `(A_d, B_d)` the zero-order hold of
 //! the hover linearization, up to second-order terms in the deviation and
 //! the `f32` rounding of the runtime. Order of magnitude of the latter: half
@@ -20,7 +20,7 @@ use std::path::Path;
 
 #[test]
 fn hover_from_5_cm_follows_the_linear_closed_loop() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/robofly-hover.toml");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules/robofly-hover-si.toml");
     let spec = Spec::read(&path).unwrap();
     let grid = schedule::run(&spec).unwrap();
     let law = scheduled_law(&spec, &grid).unwrap();
