@@ -14,6 +14,7 @@ pub mod generate;
 pub mod linearize;
 pub mod lqr_file;
 pub mod model;
+pub mod report;
 pub mod schedule;
 pub mod sim;
 pub mod spec;

@@ -1,6 +1,7 @@
 //! `gainsched`: command-line shell over the `gainsched-codegen` library.
 
 mod cli_mpc;
+mod cli_sim;
 
 use clap::{Parser, Subcommand};
 use faer::MatRef;
@@ -78,6 +79,37 @@ enum Command {
         /// Print one JSON object instead of a report.
         #[arg(long, conflicts_with = "export_qp")]
         json: bool,
+    },
+    /// Fly a scenario with the spec's controllers on the nonlinear plant.
+    Simulate {
+        /// Schedule spec (.toml).
+        spec: PathBuf,
+        /// Scenario: a name in `<spec dir>/scenarios/` or a .toml file.
+        #[arg(long)]
+        scenario: String,
+        /// Controllers (hover-lqr, scheduled-lqr, mpc-admm, mpc-clarabel); default: the scenario's.
+        #[arg(long = "controller")]
+        controllers: Vec<String>,
+        /// Also write a CSV trajectory per controller and PNG plots into this directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the metrics as one JSON object keyed by controller.
+        #[arg(long)]
+        json: bool,
+        /// Control rate in Hz for continuous-time designs (default 1000).
+        #[arg(long)]
+        rate: Option<f64>,
+    },
+    /// Fly every scenario next to the spec and write one self-contained HTML report.
+    Report {
+        /// Schedule spec (.toml); its scenarios are read from `<spec dir>/scenarios/`.
+        spec: PathBuf,
+        /// Output directory for report.html.
+        #[arg(long)]
+        out: PathBuf,
+        /// Control rate in Hz for continuous-time designs (default 1000).
+        #[arg(long)]
+        rate: Option<f64>,
     },
 }
 
@@ -374,6 +406,15 @@ fn main() -> ExitCode {
             *samples,
             *json,
         ),
+        Command::Simulate {
+            spec,
+            scenario,
+            controllers,
+            out,
+            json,
+            rate,
+        } => cli_sim::run(spec, scenario, controllers, out.as_deref(), *json, *rate),
+        Command::Report { spec, out, rate } => cli_sim::report(spec, out, *rate),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

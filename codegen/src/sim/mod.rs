@@ -1,83 +1,147 @@
-//! Closed-loop simulation: the nonlinear plant the generated controllers fly.
+//! Closed-loop simulation: the nonlinear RoboFly plant flying the generated
+//! controllers through the runtime's own `f32` code.
+//!
+//! - [`plant`]: the 12-state rigid body of MODEL.md, RK4;
+//! - [`scenario`]: flights as data (TOML), [`reference`](mod@reference): their set points;
+//! - [`sensor`]: exact state or motion capture;
+//! - [`controller`]: `hover-lqr`, `scheduled-lqr`, `mpc-admm`, `mpc-clarabel`;
+//! - [`flight`]: the loop and its metrics.
 
+pub mod controller;
+pub mod flight;
 pub mod plant;
+pub mod plot;
+pub mod reference;
+pub mod scenario;
+pub mod sensor;
 pub mod tables;
 
-use crate::spec::Axis;
-use gainsched_runtime::Status;
-use plant::{controller_state, Plant};
-use tables::{ScheduledLaw, TablesError};
+use crate::generate::{generate, Generated};
+use crate::model::Model;
+use crate::spec::{ModelSpec, Spec};
+use controller::{build, Design};
+use flight::{fly, Flight, Limits, Setup};
+use plant::Plant;
+use scenario::{ControllerKind, Scenario};
 
-/// One control period of a simulated flight.
-#[derive(Debug, Clone, Copy)]
-pub struct Sample {
-    /// Time at the start of the period, s.
-    pub t: f64,
-    /// Plant state at `t`.
-    pub x: [f64; plant::NX],
-    /// Input applied over the period, V.
-    pub u: [f64; 3],
-    /// The runtime's status for that input.
-    pub status: Status,
+/// Control rate used for continuous-time designs (the paper's CARE gain),
+/// Hz: the rate of the shipped discrete schedules.
+pub const CONTINUOUS_DESIGN_RATE: f64 = 1000.0;
+
+/// Why a simulation cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The spec does not generate.
+    #[error(transparent)]
+    Generate(#[from] crate::generate::GenerateError),
+    /// The spec is not one the simulator can fly.
+    #[error("{file}: {cause}")]
+    Spec {
+        /// The spec.
+        file: String,
+        /// Cause.
+        cause: String,
+    },
+    /// A controller cannot be built.
+    #[error(transparent)]
+    Controller(#[from] controller::ControllerError),
+    /// The flight failed.
+    #[error(transparent)]
+    Flight(#[from] flight::FlightError),
 }
 
-/// A hover flight: hold a fixed position set point.
-#[derive(Debug, Clone, Copy)]
-pub struct Hover {
-    /// Controller rate, Hz.
+/// A generated spec ready to fly.
+pub struct Simulation {
+    /// The spec.
+    pub spec: Spec,
+    /// What `gainsched generate` makes of it (tables, MPC).
+    pub generated: Generated,
+    /// The nominal plant of the spec's model parameters.
+    pub plant: Plant,
+    /// Control rate, Hz.
     pub rate_hz: f64,
-    /// RK4 steps per control period.
-    pub substeps: usize,
-    /// Flight time, s.
-    pub duration: f64,
-    /// World position set point, m (zero velocity and attitude).
-    pub pos_ref: [f64; 3],
+    /// The spec's input limits.
+    pub limits: Limits,
 }
 
-/// Flies `law` (input held over each control period) from plant state `x0`
-/// as `flight` says. The scheduling variables are read from the controller
-/// state, as on the robot; every axis must be a state.
-pub fn hover(
-    plant: &Plant,
-    law: &dyn ScheduledLaw,
-    axes: &[Axis],
-    x0: &[f64; plant::NX],
-    flight: &Hover,
-) -> Result<Vec<Sample>, TablesError> {
-    let Hover {
-        rate_hz,
-        substeps,
-        duration,
-        pos_ref,
-    } = *flight;
-    let idx: Vec<usize> = axes
-        .iter()
-        .map(|a| {
-            a.state_index.ok_or_else(|| {
-                TablesError(format!("axis '{}' is an input, not a state", a.variable))
-            })
+impl Simulation {
+    /// Generates `spec` and prepares its plant; `rate_hz` overrides the
+    /// spec's rate (needed only for continuous designs, which otherwise fly
+    /// at [`CONTINUOUS_DESIGN_RATE`]).
+    pub fn new(spec: Spec, rate_hz: Option<f64>) -> Result<Self, SimError> {
+        let file = spec.file.display().to_string();
+        let ModelSpec::Nonlinear(Model::Robofly(model)) = &spec.model else {
+            return Err(SimError::Spec {
+                file,
+                cause: "the simulator flies the robofly model only".into(),
+            });
+        };
+        let plant = Plant::new(model.params);
+        let rate_hz = match (rate_hz, spec.rate_hz) {
+            (Some(r), _) if !(r.is_finite() && r > 0.0) => {
+                return Err(SimError::Spec {
+                    file,
+                    cause: format!("control rate {r} Hz is not positive"),
+                })
+            }
+            (Some(r), Some(s)) if (r - s).abs() > 1e-9 * s => {
+                return Err(SimError::Spec {
+                    file,
+                    cause: format!(
+                    "the tables are designed for {s} Hz; flying them at {r} Hz is not the design"
+                ),
+                })
+            }
+            (Some(r), _) => r,
+            (None, Some(s)) => s,
+            (None, None) => CONTINUOUS_DESIGN_RATE,
+        };
+        let c = &spec.constraints;
+        let limits = Limits {
+            g: (0..c.h.len())
+                .map(|i| core::array::from_fn(|j| c.g[(i, j)]))
+                .collect(),
+            h: c.h.clone(),
+        };
+        let generated = generate(&spec)?;
+        Ok(Self {
+            spec,
+            generated,
+            plant,
+            rate_hz,
+            limits,
         })
-        .collect::<Result<_, _>>()?;
-    let period = 1.0 / rate_hz;
-    let h = period / substeps.max(1) as f64;
-    let steps = (duration * rate_hz).round() as usize;
-    let mut x = *x0;
-    let mut out = Vec::with_capacity(steps);
-    for k in 0..steps {
-        let sigma = controller_state(&x, &pos_ref);
-        let sig32: [f32; 10] = core::array::from_fn(|i| sigma[i] as f32);
-        let s: Vec<f32> = idx.iter().map(|&i| sig32[i]).collect();
-        let (u32s, status) = law.control(&s, &sig32, &[0.0; 10]);
-        let u = u32s.map(f64::from);
-        out.push(Sample {
-            t: k as f64 * period,
-            x,
-            u,
-            status,
-        });
-        for _ in 0..substeps.max(1) {
-            x = plant.rk4(&x, &u, &[0.0; 3], h);
-        }
     }
-    Ok(out)
+
+    /// The controllers of `scenario` this spec can fly (the MPC ones need
+    /// an `[mpc]` section), with the ones it cannot.
+    pub fn available(
+        &self,
+        wanted: &[ControllerKind],
+    ) -> (Vec<ControllerKind>, Vec<ControllerKind>) {
+        wanted
+            .iter()
+            .partition(|k| !k.is_mpc() || self.generated.mpc.is_some())
+    }
+
+    /// Flies `scenario` with `kind`.
+    pub fn fly(
+        &self,
+        scenario: &Scenario,
+        kind: ControllerKind,
+        progress: &mut dyn FnMut(f64),
+    ) -> Result<Flight, SimError> {
+        let design = Design {
+            spec: &self.spec,
+            grid: &self.generated.grid,
+            mpc: self.generated.mpc.as_ref(),
+        };
+        let mut c = build(kind, &design)?;
+        let setup = Setup {
+            plant: self.plant,
+            rate_hz: self.rate_hz,
+            limits: &self.limits,
+        };
+        Ok(fly(&setup, scenario, kind, c.as_mut(), progress)?)
+    }
 }

@@ -1,0 +1,272 @@
+//! The controllers the simulator flies, all behind one interface:
+//! the runtime's `f32` code for the LQR laws and the ADMM, Clarabel in `f64`
+//! for the host reference.
+
+use super::scenario::ControllerKind;
+use super::tables::{scheduled_law, ScheduledLaw, NU, NX};
+use crate::design::mpc::admm::{AdmmRunner, HostMemory};
+use crate::design::mpc::host::{HostSolver, HostStatus};
+use crate::design::mpc::MpcDesign;
+use crate::schedule::GridResult;
+use crate::spec::{Constraints, Spec};
+use faer::Mat;
+use gainsched_runtime::Status;
+
+/// One control decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// The input sent to the robot, V.
+    pub u: [f64; NU],
+    /// The controller's input before the final projection onto the limits
+    /// (the LQR law itself; the ADMM's first input; Clarabel's), V.
+    pub raw: [f64; NU],
+    /// The runtime's status (for Clarabel: `FALLBACK` when it failed,
+    /// `LIMITED` when a limit is active).
+    pub status: Status,
+    /// Solver iterations (0 for the LQR laws).
+    pub iterations: u32,
+}
+
+/// A controller: controller state and its reference in, input out.
+pub trait Controller {
+    /// The decision for controller state `x` and reference `x_ref` (model
+    /// units, the 10 states of the paper).
+    fn control(&mut self, x: &[f64; NX], x_ref: &[f64; NX]) -> Decision;
+}
+
+/// Why a controller cannot be built for a spec.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}: {kind}: {cause}")]
+pub struct ControllerError {
+    /// The spec.
+    pub file: String,
+    /// Controller name.
+    pub kind: &'static str,
+    /// Cause.
+    pub cause: String,
+}
+
+/// What the controllers are built from: a generated spec.
+pub struct Design<'a> {
+    /// The spec.
+    pub spec: &'a Spec,
+    /// Its grid.
+    pub grid: &'a GridResult,
+    /// Its MPC, when it has an `[mpc]` section.
+    pub mpc: Option<&'a MpcDesign>,
+}
+
+fn f32s(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|x| *x as f32).collect()
+}
+
+struct Lqr {
+    law: Box<dyn ScheduledLaw>,
+    unlimited: Box<dyn ScheduledLaw>,
+    /// Scheduling variables: indices into the controller state, or fixed
+    /// values (the single gain's own node).
+    schedule: Schedule,
+}
+
+enum Schedule {
+    States(Vec<usize>),
+    Fixed(Vec<f32>),
+}
+
+impl Controller for Lqr {
+    fn control(&mut self, x: &[f64; NX], x_ref: &[f64; NX]) -> Decision {
+        let x32: [f32; NX] = core::array::from_fn(|i| x[i] as f32);
+        let r32: [f32; NX] = core::array::from_fn(|i| x_ref[i] as f32);
+        let s: Vec<f32> = match &self.schedule {
+            Schedule::States(idx) => idx.iter().map(|&i| x32[i]).collect(),
+            Schedule::Fixed(v) => v.clone(),
+        };
+        let (u, status) = self.law.control(&s, &x32, &r32);
+        let (raw, _) = self.unlimited.control(&s, &x32, &r32);
+        Decision {
+            u: u.map(f64::from),
+            raw: raw.map(f64::from),
+            status,
+            iterations: 0,
+        }
+    }
+}
+
+/// The node a single-gain controller uses: the one nearest hover (every
+/// scheduling variable 0), ties to the lower index.
+pub fn hover_node(d: &Design<'_>) -> usize {
+    let dist = |n: &crate::schedule::NodeResult| -> f64 {
+        n.values
+            .iter()
+            .zip(&d.spec.axes)
+            .map(|(v, a)| {
+                // in units of the axis's own spacing, so that speed and tilt
+                // count alike
+                let span = a.breakpoints.last().unwrap_or(&0.0) - a.breakpoints[0];
+                if span > 0.0 {
+                    (v / span).powi(2)
+                } else {
+                    v * v
+                }
+            })
+            .sum()
+    };
+    let mut best = 0;
+    for (i, n) in d.grid.nodes.iter().enumerate() {
+        if dist(n) < dist(&d.grid.nodes[best]) {
+            best = i;
+        }
+    }
+    best
+}
+
+fn unlimited(spec: &Spec) -> Spec {
+    let mut s = spec.clone();
+    s.constraints = Constraints {
+        g: Mat::zeros(0, spec.inputs.len()),
+        h: Vec::new(),
+        labels: Vec::new(),
+    };
+    s
+}
+
+fn lqr(kind: ControllerKind, d: &Design<'_>) -> Result<Box<dyn Controller>, String> {
+    let (spec, grid, schedule) = match kind {
+        ControllerKind::HoverLqr => {
+            let node = d.grid.nodes[hover_node(d)].clone();
+            let mut spec = d.spec.clone();
+            for (a, v) in spec.axes.iter_mut().zip(&node.values) {
+                a.breakpoints = vec![*v];
+            }
+            let fixed = f32s(&node.values);
+            let grid = GridResult {
+                nodes: vec![node],
+                midpoints: Vec::new(),
+                domain: d.grid.domain,
+            };
+            (spec, grid, Schedule::Fixed(fixed))
+        }
+        _ => {
+            let idx = d
+                .spec
+                .axes
+                .iter()
+                .map(|a| {
+                    a.state_index.ok_or_else(|| {
+                        format!(
+                            "axis '{}' is an input; the simulator reads the scheduling \
+                             variables from the state",
+                            a.variable
+                        )
+                    })
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            (d.spec.clone(), d.grid.clone(), Schedule::States(idx))
+        }
+    };
+    let law = scheduled_law(&spec, &grid).map_err(|e| e.to_string())?;
+    let unlimited = scheduled_law(&unlimited(&spec), &grid).map_err(|e| e.to_string())?;
+    Ok(Box::new(Lqr {
+        law,
+        unlimited,
+        schedule,
+    }))
+}
+
+struct Admm {
+    runner: Box<dyn AdmmRunner>,
+    mem: HostMemory,
+}
+
+impl Controller for Admm {
+    fn control(&mut self, x: &[f64; NX], x_ref: &[f64; NX]) -> Decision {
+        let run = self.runner.run(x, x_ref, &mut self.mem, None);
+        let u: [f64; NU] = core::array::from_fn(|i| run.u0.get(i).copied().unwrap_or(f64::NAN));
+        let raw = match run.sequence.first() {
+            Some(s) if s.len() == NU => core::array::from_fn(|i| s[i]),
+            _ => u,
+        };
+        Decision {
+            u,
+            raw,
+            status: run.solve.status,
+            iterations: run.solve.iterations,
+        }
+    }
+}
+
+struct Clarabel {
+    design: MpcDesign,
+    solver: HostSolver,
+}
+
+impl Controller for Clarabel {
+    fn control(&mut self, x: &[f64; NX], x_ref: &[f64; NX]) -> Decision {
+        let d = &self.design;
+        let trim: [f64; NU] = core::array::from_fn(|i| d.u_trim[i]);
+        let dx: Vec<f64> = (0..NX).map(|i| x[i] - x_ref[i]).collect();
+        let fallback = |status: Status| Decision {
+            u: trim,
+            raw: trim,
+            status: status | Status::FALLBACK,
+            iterations: 0,
+        };
+        if !dx.iter().all(|v| v.is_finite()) {
+            return fallback(Status::NON_FINITE_STATE);
+        }
+        match self.solver.solve(&d.qp.linear_term(&dx)) {
+            Ok(s) if matches!(s.status, HostStatus::Solved | HostStatus::AlmostSolved) => {
+                let u: [f64; NU] = core::array::from_fn(|i| trim[i] + s.du[i]);
+                let active = (0..d.h.len()).any(|r| {
+                    let gu: f64 = (0..NU).map(|j| d.g[(r, j)] * u[j]).sum();
+                    gu >= d.h[r] - 1e-6 * (1.0 + d.h[r].abs())
+                });
+                Decision {
+                    u,
+                    raw: u,
+                    status: if active {
+                        Status::LIMITED
+                    } else {
+                        Status::EMPTY
+                    },
+                    iterations: s.iterations,
+                }
+            }
+            _ => fallback(Status::EMPTY),
+        }
+    }
+}
+
+/// Builds controller `kind` for design `d`.
+pub fn build(kind: ControllerKind, d: &Design<'_>) -> Result<Box<dyn Controller>, ControllerError> {
+    let err = |cause: String| ControllerError {
+        file: d.spec.file.display().to_string(),
+        kind: kind.name(),
+        cause,
+    };
+    if (d.spec.states.len(), d.spec.inputs.len()) != (NX, NU) {
+        return Err(err(format!(
+            "the simulator flies RoboFly specs (10 states, 3 inputs); this one has {} and {}",
+            d.spec.states.len(),
+            d.spec.inputs.len()
+        )));
+    }
+    match kind {
+        ControllerKind::HoverLqr | ControllerKind::ScheduledLqr => lqr(kind, d).map_err(err),
+        ControllerKind::MpcAdmm | ControllerKind::MpcClarabel => {
+            let m = d
+                .mpc
+                .ok_or_else(|| err("the spec has no [mpc] section".to_string()))?;
+            if kind == ControllerKind::MpcAdmm {
+                let runner = m.runner().map_err(|e| err(e.to_string()))?;
+                let mem = runner.memory();
+                Ok(Box::new(Admm { runner, mem }))
+            } else {
+                Ok(Box::new(Clarabel {
+                    design: m.clone(),
+                    solver: HostSolver::new(&m.qp),
+                }))
+            }
+        }
+    }
+}
