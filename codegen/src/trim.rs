@@ -12,7 +12,7 @@
 //! theta` that no input can cancel, and the caller should see it.
 
 use crate::dense::{self, Lu};
-use crate::model::{derivative, jacobian_columns, Dynamics};
+use crate::model::{extended_derivative, extended_jacobian_columns, Dynamics};
 use faer::Mat;
 use std::collections::BTreeMap;
 
@@ -174,16 +174,24 @@ pub fn trim<M: Dynamics + ?Sized>(
         .iter()
         .map(|s| lookup(s, "variable"))
         .collect::<Result<_, _>>()?;
+    let outputs = model.output_names();
     let targets: Vec<usize> = spec
         .targets
         .iter()
         .map(|s| {
-            index_of(states, s).ok_or_else(|| TrimError::UnknownName {
-                point: point.to_string(),
-                role: "target state",
-                name: s.clone(),
-                known: states.join(", "),
-            })
+            index_of(states, s)
+                .or_else(|| index_of(outputs, s).map(|k| n + k))
+                .ok_or_else(|| TrimError::UnknownName {
+                    point: point.to_string(),
+                    role: "target state",
+                    name: s.clone(),
+                    known: states
+                        .iter()
+                        .chain(outputs)
+                        .cloned()
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                })
         })
         .collect::<Result<_, _>>()?;
     let mut seen = std::collections::BTreeSet::new();
@@ -212,7 +220,7 @@ pub fn trim<M: Dynamics + ?Sized>(
     }
 
     let residual = |x: &[f64], u: &[f64]| -> (Vec<f64>, Vec<f64>) {
-        let f = derivative(model, x, u);
+        let f = extended_derivative(model, x, u);
         (targets.iter().map(|&i| f[i]).collect(), f)
     };
     let sq = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
@@ -222,7 +230,12 @@ pub fn trim<M: Dynamics + ?Sized>(
     if let Some(i) = f.iter().position(|v| !v.is_finite()) {
         return Err(TrimError::NonFinite {
             point: point.to_string(),
-            state: states[i].clone(),
+            state: states
+                .iter()
+                .chain(outputs)
+                .nth(i)
+                .cloned()
+                .unwrap_or_default(),
         });
     }
     let mut lambda = 1e-6;
@@ -250,7 +263,7 @@ pub fn trim<M: Dynamics + ?Sized>(
             break;
         }
         iterations += 1;
-        let cols = jacobian_columns(model, &x, &u, &free_cols);
+        let cols = extended_jacobian_columns(model, &x, &u, &free_cols);
         let j = Mat::from_fn(targets.len(), nf, |ri, cj| cols[(targets[ri], cj)]);
         let jtj = dense::mul_tn(j.as_ref(), j.as_ref());
         let rv = Mat::from_fn(r.len(), 1, |i, _| r[i]);
@@ -311,6 +324,7 @@ pub fn trim<M: Dynamics + ?Sized>(
             Var::Input(i) => u[i],
         })
         .collect();
+    f.truncate(n);
     Ok(TrimPoint {
         x,
         u,

@@ -22,10 +22,11 @@ fn envelope_generates_with_stable_nodes_and_midpoints() {
     assert_eq!(g.grid.midpoints.len(), 64);
     assert!(g.grid.nodes.iter().all(|n| n.lqr.stability_margin < 1.0));
     assert!(g.grid.midpoints.iter().all(|m| m.margin < 1.0));
-    // at theta = 30 deg the trim balances the body-z component of gravity:
-    // A = (M g cos(theta) - Gamma_0) / k_A, closed form from MODEL.md
+    // at theta = 30 deg the trim holds the height in level accelerating
+    // flight (world vertical acceleration 0): thrust M g / cos(theta),
+    // A = (M g / cos(theta) - Gamma_0) / k_A, closed form from MODEL.md
     let n = g.grid.nodes.last().unwrap();
-    let want = (186e-6 * 9.81 * (30f64.to_radians()).cos() + 0.0024) / 3.27e-5;
+    let want = (186e-6 * 9.81 / (30f64.to_radians()).cos() + 0.0024) / 3.27e-5;
     assert!(
         (n.u_trim[0] - want).abs() < 1e-9 * want,
         "{} vs {want}",
@@ -191,4 +192,17 @@ fn linear_points_and_f64_tables() {
     );
     assert!(g.source.contains("f64"));
     assert!(!g.source.contains("f32"));
+}
+
+#[test]
+fn unknown_trim_target_lists_states_and_outputs() {
+    let e = spec_error(&HOVER.replace(
+        "targets = [\"w\", \"p\", \"q\"]",
+        "targets = [\"vertical_accel\", \"p\", \"q\"]",
+    ));
+    assert!(
+        e.contains("trim.targets: unknown state or output 'vertical_accel'")
+            && e.contains("q, vertical_acceleration)"),
+        "{e}"
+    );
 }

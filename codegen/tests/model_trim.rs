@@ -235,3 +235,104 @@ fn unknown_names_are_rejected_with_the_valid_ones() {
         "{msg}"
     );
 }
+
+#[test]
+fn vertical_acceleration_output_is_the_world_z_acceleration_with_exact_derivatives() {
+    use gainsched_codegen::model::{extended_derivative, extended_jacobian_columns};
+    // Reference: the 12-state simulator plant, whose world position is a
+    // state: Z'' = d/dt (Z') along the flow, by central differences of Z'
+    // over a tiny RK4 step (h = 1e-6 s: error ~1e-9 m/s^2)
+    use gainsched_codegen::sim::plant::{idx, Plant};
+    let model = Robofly::default();
+    assert_eq!(model.output_names(), ["vertical_acceleration"]);
+    let plant = Plant::new(model.params);
+    let mut rng = Rng(11);
+    for _ in 0..20 {
+        let sigma: Vec<f64> = [0.0, 0.0, 0.0, 0.3, 0.3, 0.3, 0.5, 0.5, 3.0, 3.0]
+            .iter()
+            .map(|s| rng.uniform(-s, *s))
+            .collect();
+        let u = [
+            rng.uniform(100.0, 160.0),
+            rng.uniform(-5.0, 5.0),
+            rng.uniform(-5.0, 5.0),
+        ];
+        let f = extended_derivative(&model, &sigma, &u);
+        let mut x = [0.0; 12];
+        x[idx::PHI] = sigma[6];
+        x[idx::THETA] = sigma[7];
+        x[idx::U] = sigma[3];
+        x[idx::V] = sigma[4];
+        x[idx::W] = sigma[5];
+        x[idx::P] = sigma[8];
+        x[idx::Q] = sigma[9];
+        let h = 1e-6;
+        let zdot = |x: &[f64; 12]| plant.derivative(x, &u, &[0.0; 3])[idx::Z];
+        let fwd = plant.rk4(&x, &u, &[0.0; 3], h);
+        // backwards: integrate with -h
+        let bwd = plant.rk4(&x, &u, &[0.0; 3], -h);
+        let want = (zdot(&fwd) - zdot(&bwd)) / (2.0 * h);
+        assert!(
+            (f[10] - want).abs() < 1e-6 * (1.0 + want.abs()),
+            "{} vs {want}",
+            f[10]
+        );
+        // exact Jacobian row of the output against central differences
+        let vars: Vec<usize> = (0..13).collect();
+        let j = extended_jacobian_columns(&model, &sigma, &u, &vars);
+        for (c, &v) in vars.iter().enumerate() {
+            let step = 1e-6
+                * (1.0
+                    + if v < 10 {
+                        sigma[v].abs()
+                    } else {
+                        u[v - 10].abs()
+                    });
+            let (mut xp, mut xm, mut up, mut um) = (sigma.clone(), sigma.clone(), u, u);
+            if v < 10 {
+                xp[v] += step;
+                xm[v] -= step;
+            } else {
+                up[v - 10] += step;
+                um[v - 10] -= step;
+            }
+            let fd = (extended_derivative(&model, &xp, &up)[10]
+                - extended_derivative(&model, &xm, &um)[10])
+                / (2.0 * step);
+            assert!(
+                (j[(10, c)] - fd).abs() < 1e-6 * (1.0 + fd.abs()),
+                "column {v}: {} vs {fd}",
+                j[(10, c)]
+            );
+        }
+    }
+}
+
+#[test]
+fn level_accelerating_trim_at_a_tilt_matches_closed_form() {
+    // targets: world vertical acceleration, p', q' at theta = 0.3 rad:
+    // Gamma cos(theta) = M g, A = (M g / cos(theta) - Gamma_0) / k_A, and
+    // the body accelerations u' = g sin(theta), w' = g sin^2 / cos remain
+    let model = Robofly::default();
+    let mut values = BTreeMap::new();
+    values.insert("theta".to_string(), 0.3);
+    values.insert("A".to_string(), 120.0);
+    let spec = TrimSpec::new(
+        values,
+        &["A", "dA", "Vo"],
+        &["vertical_acceleration", "p", "q"],
+    );
+    let tp = trim(&model, &spec, "theta=0.3", None).unwrap();
+    let want = (186e-6 * 9.81 / 0.3f64.cos() + 0.0024) / 3.27e-5;
+    assert!(
+        (tp.u[0] - want).abs() < 1e-9 * want,
+        "{} vs {want}",
+        tp.u[0]
+    );
+    assert_eq!(tp.xdot.len(), 10);
+    let g = 9.81;
+    assert!((tp.xdot[3] - g * 0.3f64.sin()).abs() < 1e-10);
+    assert!((tp.xdot[5] - g * 0.3f64.sin().powi(2) / 0.3f64.cos()).abs() < 1e-10);
+    let names: Vec<&str> = tp.remaining.iter().map(|(s, _)| s.as_str()).collect();
+    assert!(names.contains(&"u") && names.contains(&"w"), "{names:?}");
+}

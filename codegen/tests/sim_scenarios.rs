@@ -91,8 +91,7 @@ fn disturbance_above_2_5_g_is_recovered() {
         show(&s, k, &m);
         assert!(m.peak_acceleration_g > 2.5, "{}", m.peak_acceleration_g);
         // pushed several centimetres away, then back to within 1 mm of the
-        // set point and staying there (the schedule takes longer: its
-        // tilted nodes feed forward less thrust, see the dash test)
+        // set point and staying there
         assert!(m.max_position > 0.03, "{}", m.max_position);
         assert!(m.settled, "{}: {:?}", k.name(), m.settling_time);
         assert!(m.final_error < 1e-3, "{}: {}", k.name(), m.final_error);
@@ -126,51 +125,75 @@ fn step_mpc_keeps_the_limits_and_tracks_like_projected_lqr() {
     assert_eq!(lqr.limit_active_share, 0.0);
 }
 
+fn worst_height_error(f: &Flight) -> f64 {
+    f.records
+        .iter()
+        .map(|r| (r.x[idx::Z] - r.reference.position[2]).abs())
+        .fold(0.0, f64::max)
+}
+
 #[test]
-fn dash_scheduled_against_single_gain() {
-    // The issue expects the schedule to beat the single hover gain here. The
-    // shipped envelope's nodes are frozen operating points whose trim
-    // cancels the body-z acceleration (targets w', p', q'), i.e. thrust
-    // m g cos(theta): *less* than at hover, while a level acceleration at
-    // tilt theta needs m g / cos(theta). The scheduled feed-forward therefore
-    // loses more height in the tilted phases than the hover trim does, and
-    // the x-y tracking is the same. Measured (this test prints it): RMS
-    // 2.66 cm scheduled against 1.55 cm single gain, x-y 0.94 against
-    // 0.87 cm. Pinned as the physics of this trim family: README explains.
+fn dash_scheduled_beats_the_single_gain() {
+    // The envelope's nodes are trimmed for level accelerating flight
+    // (world vertical acceleration 0: thrust m g / cos(theta)), so in the
+    // tilted phases the schedule feeds forward the thrust that holds the
+    // height, which the hover gain's trim (m g) lacks.
     let s = scenario("dash");
     let hover = fly(envelope(), &s, HoverLqr);
     let sched = fly(envelope(), &s, ScheduledLqr);
     show(&s, HoverLqr, &hover.metrics);
     show(&s, ScheduledLqr, &sched.metrics);
-    let worst_z = |f: &Flight| {
-        f.records
-            .iter()
-            .map(|r| (r.x[idx::Z] - r.reference.position[2]).abs())
-            .fold(0.0, f64::max)
-    };
     eprintln!(
         "dash: largest height error hover-lqr {:.2} mm, scheduled-lqr {:.2} mm",
-        worst_z(&hover) * 1e3,
-        worst_z(&sched) * 1e3
+        worst_height_error(&hover) * 1e3,
+        worst_height_error(&sched) * 1e3
     );
     assert!(sched.metrics.max_tilt_deg > 25.0);
-    assert!(worst_z(&sched) > worst_z(&hover));
-    assert!(sched.metrics.rms_xy < 1.25 * hover.metrics.rms_xy);
-    // the trim thrust the schedule feeds forward at the 30 deg nodes, against
-    // hover's: cos(30 deg) of the hover thrust (MODEL.md maps)
-    let grid = &envelope().generated.grid;
+    assert!(
+        sched.metrics.rms_position < hover.metrics.rms_position,
+        "scheduled {} vs hover {}",
+        sched.metrics.rms_position,
+        hover.metrics.rms_position
+    );
+    assert!(worst_height_error(&sched) < worst_height_error(&hover));
     let thrust = |a: f64| 3.27e-5 * a - 0.0024;
-    let at = |u: f64, th: f64| {
+    let grid = &envelope().generated.grid;
+    let at = |th: f64| {
         grid.nodes
             .iter()
-            .find(|n| {
-                (n.values[0] - u).abs() < 1e-12 && (n.values[1] - th.to_radians()).abs() < 1e-9
-            })
+            .find(|n| n.values[0] == 0.0 && (n.values[1] - th.to_radians()).abs() < 1e-9)
             .map(|n| n.u_trim[0])
-            .unwrap_or_else(|| panic!("node u={u} theta={th}"))
+            .unwrap_or_else(|| panic!("node u=0 theta={th}"))
     };
-    let ratio = thrust(at(0.0, 30.0)) / thrust(at(0.0, 0.0));
-    assert!((ratio - 30f64.to_radians().cos()).abs() < 1e-9, "{ratio}");
+    let ratio = thrust(at(30.0)) / thrust(at(0.0));
+    assert!(
+        (ratio - 1.0 / 30f64.to_radians().cos()).abs() < 1e-9,
+        "{ratio}"
+    );
+}
+
+#[test]
+fn a_body_z_trim_family_loses_height_in_the_dash() {
+    // The same grid trimmed to cancel w' (the body-z acceleration) instead:
+    // thrust m g cos(theta), less than at hover. Measured when this was the
+    // shipped envelope: RMS 2.66 cm against the hover gain's 1.55 cm, the
+    // height error twice as large; kept so that the reason for the shipped
+    // trim stays checked.
+    let path = schedules().join("robofly-envelope.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let body = text.replace(
+        "targets = [\"vertical_acceleration\", \"p\", \"q\"]",
+        "targets = [\"w\", \"p\", \"q\"]",
+    );
+    assert_ne!(body, text);
+    let spec = Spec::parse(&path, &body).unwrap_or_else(|e| panic!("{e}"));
+    let sim = Simulation::new(spec, None).unwrap_or_else(|e| panic!("{e}"));
+    let s = scenario("dash");
+    let hover = fly(&sim, &s, HoverLqr);
+    let sched = fly(&sim, &s, ScheduledLqr);
+    show(&s, ScheduledLqr, &sched.metrics);
+    assert!(sched.metrics.rms_position > hover.metrics.rms_position);
+    assert!(worst_height_error(&sched) > 1.5 * worst_height_error(&hover));
 }
 
 #[test]

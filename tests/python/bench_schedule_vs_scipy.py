@@ -18,10 +18,10 @@ Run from the repository root, after `bash tests/python/venv.sh`:
 3. Runs the same loop in NumPy/SciPy: the RoboFly 10-state model as in
    codegen/src/model/robofly.rs (Table-1 parameters, yaw rate 0, no drag,
    yaw-aligned position kinematics); at every node a trim for [A, dA, Vo]
-   with w' = p' = q' = 0 by scipy.optimize.root, warm-started along the last
+   with Z'' = p' = q' = 0 (world vertical acceleration) by scipy.optimize.root, warm-started along the last
    axis (theta) like gainsched; A, B by central finite differences; zero-order
    hold by scipy.linalg.expm; scipy.linalg.solve_discrete_are with the spec's
-   Q, R (SI reading); K = (R + B'PB)^-1 B'PA; closed-loop spectral radius.
+   Q, R (converted to SI from the spec's units); K = (R + B'PB)^-1 B'PA; closed-loop spectral radius.
    Then the frozen-parameter check at every cell midpoint (trim, linearize,
    ZOH, loop closed with the average of the 4 corner gains, eigenvalues), as
    gainsched does. Median of SCIPY_RUNS runs.
@@ -136,7 +136,23 @@ def robofly(x, u):
 # The design loop in NumPy/SciPy.
 # ---------------------------------------------------------------------------
 I_U, I_THETA = STATES.index("u"), STATES.index("theta")
-TARGETS = [STATES.index(s) for s in ("w", "p", "q")]
+TARGETS = [STATES.index(s) for s in ("p", "q")]
+
+
+def vertical_acceleration(x, xdot):
+    """World-frame Z'' = d/dt (r3 . V_b), r3 = (-sin th, cos th sin phi, cos th cos phi)."""
+    phi, theta = x[6], x[7]
+    phid, thetad = xdot[6], xdot[7]
+    sphi, cphi, sth, cth = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+    r3 = (-sth, cth * sphi, cth * cphi)
+    r3d = (-cth * thetad, -sth * thetad * sphi + cth * cphi * phid,
+           -sth * thetad * cphi - cth * sphi * phid)
+    return sum(r3d[i] * x[3 + i] + r3[i] * xdot[3 + i] for i in range(3))
+
+
+UNIT_FACTORS = {"si": 1.0, "m": 1.0, "cm": 1e-2, "mm": 1e-3, "m/s": 1.0, "cm/s": 1e-2,
+                "mm/s": 1e-3, "rad": 1.0, "deg": math.pi / 180.0, "rad/s": 1.0,
+                "deg/s": math.pi / 180.0}
 
 
 def state_at(u_value, theta_value):
@@ -148,9 +164,10 @@ def state_at(u_value, theta_value):
 
 
 def trim(x, guess):
-    """[A, dA, Vo] with w' = p' = q' = 0 at the state x, from `guess`."""
+    """[A, dA, Vo] with Z'' = p' = q' = 0 at the state x, from `guess`."""
     def residual(z):
-        return robofly(x, z)[TARGETS]
+        f = robofly(x, z)
+        return np.concatenate(([vertical_acceleration(x, f)], f[TARGETS]))
 
     sol = sopt.root(residual, guess, method="hybr", options={"xtol": 1e-13})
     worst = np.max(np.abs(residual(sol.x)))
@@ -282,11 +299,15 @@ def design_inputs(spec_text):
     if spec["model"] != {"kind": "robofly"}:
         sys.exit("bench_schedule_vs_scipy.py: the spec's model is not the default RoboFly")
     w = spec["weights"]
-    if (w["state_units"], w["input_units"]) != ("si", "si"):
-        sys.exit("bench_schedule_vs_scipy.py: this script reads Q and R in SI units only")
+    if w["input_units"] != "si":
+        sys.exit("bench_schedule_vs_scipy.py: this script reads R in SI units only")
+    units = w["state_units"]
+    units = [units] * N_X if isinstance(units, str) else units
+    if not all(un in UNIT_FACTORS for un in units):
+        sys.exit(f"bench_schedule_vs_scipy.py: unknown state unit in {units}")
     trim_spec = spec["trim"]
-    if (trim_spec["free"], trim_spec["targets"]) != (INPUTS, ["w", "p", "q"]):
-        sys.exit("bench_schedule_vs_scipy.py: the spec's trim is not [A, dA, Vo] -> [w, p, q]")
+    if (trim_spec["free"], trim_spec["targets"]) != (INPUTS, ["vertical_acceleration", "p", "q"]):
+        sys.exit("bench_schedule_vs_scipy.py: the spec's trim is not [A, dA, Vo] -> [vertical_acceleration, p, q]")
     if trim_spec.get("tolerance", TRIM_TOLERANCE) != TRIM_TOLERANCE:
         sys.exit("bench_schedule_vs_scipy.py: the spec sets its own trim tolerance")
     axes = {ax["variable"]: ax for ax in spec["axes"]}
@@ -302,7 +323,8 @@ def design_inputs(spec_text):
         h += lin["h"]
     return {
         "rate": float(spec["rate"]),
-        "Q": np.diag(w["Q"]["diag"]).astype(float),
+        # a weight per written unit squared, per SI unit squared (gainsched's rule)
+        "Q": np.diag([q / UNIT_FACTORS[un] ** 2 for q, un in zip(w["Q"]["diag"], units)]).astype(float),
         "R": np.diag(w["R"]["diag"]).astype(float),
         "initial": np.array([float(trim_spec["initial"].get(n, 0.0)) for n in INPUTS]),
         "u": [float(v) for v in axes["u"]["breakpoints"]],

@@ -25,6 +25,14 @@ pub trait Dynamics {
     /// Writes `f(x, u)` into `xdot`. Slices have the lengths of the names.
     fn eval<T: Real>(&self, x: &[T], u: &[T], xdot: &mut [T]);
 
+    /// Names of derived quantities a trim may target besides the state
+    /// derivatives (e.g. RoboFly's world-frame vertical acceleration).
+    fn output_names(&self) -> &[String] {
+        &[]
+    }
+    /// Writes the outputs at `(x, u)` into `out`, given `xdot = f(x, u)`.
+    fn eval_outputs<T: Real>(&self, _x: &[T], _u: &[T], _xdot: &[T], _out: &mut [T]) {}
+
     /// Number of states.
     fn nx(&self) -> usize {
         self.state_names().len()
@@ -70,6 +78,53 @@ pub fn jacobians<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64]) -> (Mat<
         }
     }
     (a, b)
+}
+
+/// `f(x, u)` followed by the model's outputs (see [`Dynamics::output_names`]).
+pub fn extended_derivative<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64]) -> Vec<f64> {
+    let n = model.nx();
+    let mut f = vec![0.0; n + model.output_names().len()];
+    let (fx, fo) = f.split_at_mut(n);
+    model.eval(x, u, fx);
+    model.eval_outputs(x, u, fx, fo);
+    f
+}
+
+/// Selected columns of the Jacobian of [`extended_derivative`] (the state
+/// derivatives' rows, then the outputs'), exact by dual numbers; variable
+/// `v < nx` is state `v`, otherwise input `v - nx`.
+pub fn extended_jacobian_columns<M: Dynamics + ?Sized>(
+    model: &M,
+    x: &[f64],
+    u: &[f64],
+    vars: &[usize],
+) -> Mat<f64> {
+    let n = model.nx();
+    let no = model.output_names().len();
+    let mut j = Mat::<f64>::zeros(n + no, vars.len());
+    let mut out = vec![Dual::cst(0.0); n];
+    let mut outputs = vec![Dual::cst(0.0); no];
+    let mut xd: Vec<Dual> = x.iter().map(|&v| Dual::cst(v)).collect();
+    let mut ud: Vec<Dual> = u.iter().map(|&v| Dual::cst(v)).collect();
+    for (c, &v) in vars.iter().enumerate() {
+        let seed = |d: &mut Dual, on: bool| d.eps = if on { 1.0 } else { 0.0 };
+        if v < n {
+            seed(&mut xd[v], true);
+        } else {
+            seed(&mut ud[v - n], true);
+        }
+        model.eval(&xd, &ud, &mut out);
+        model.eval_outputs(&xd, &ud, &out, &mut outputs);
+        for (i, o) in out.iter().chain(outputs.iter()).enumerate() {
+            j[(i, c)] = o.eps;
+        }
+        if v < n {
+            seed(&mut xd[v], false);
+        } else {
+            seed(&mut ud[v - n], false);
+        }
+    }
+    j
 }
 
 /// Selected columns of `[A B]`: variable `v < nx` is state `v`, otherwise
@@ -144,6 +199,18 @@ impl Dynamics for Model {
         match self {
             Model::Robofly(m) => m.eval(x, u, xdot),
             Model::Linear(m) => m.eval(x, u, xdot),
+        }
+    }
+    fn output_names(&self) -> &[String] {
+        match self {
+            Model::Robofly(m) => m.output_names(),
+            Model::Linear(m) => m.output_names(),
+        }
+    }
+    fn eval_outputs<T: Real>(&self, x: &[T], u: &[T], xdot: &[T], out: &mut [T]) {
+        match self {
+            Model::Robofly(m) => m.eval_outputs(x, u, xdot, out),
+            Model::Linear(m) => m.eval_outputs(x, u, xdot, out),
         }
     }
 }

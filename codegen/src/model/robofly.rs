@@ -107,6 +107,12 @@ const STATE_UNITS: [&str; 10] = [
 ];
 const INPUTS: [&str; 3] = ["A", "dA", "Vo"];
 
+/// The trim output "world-frame vertical acceleration" `Z'' = d(dz')/dt`
+/// (m/s^2, up): a trim that cancels it instead of `w'` balances the weight
+/// in accelerating flight at a tilt (thrust `m g / cos(theta)`), where
+/// `w' = 0` balances only its body-z component (thrust `m g cos(theta)`).
+pub const VERTICAL_ACCELERATION: &str = "vertical_acceleration";
+
 fn owned(names: &[&str]) -> Vec<String> {
     names.iter().map(|s| s.to_string()).collect()
 }
@@ -210,6 +216,34 @@ impl Dynamics for Robofly {
             ddot.x, ddot.y, ddot.z, vdot.x, vdot.y, vdot.z, phidot, thetadot, pdot, qdot,
         ];
         xdot.copy_from_slice(&out);
+    }
+
+    fn output_names(&self) -> &[String] {
+        static OUTPUTS: std::sync::OnceLock<[String; 1]> = std::sync::OnceLock::new();
+        OUTPUTS.get_or_init(|| [VERTICAL_ACCELERATION.to_string()])
+    }
+
+    /// `Z'' = d/dt (r3' V_b)` with `r3 = (-sin theta, cos theta sin phi,
+    /// cos theta cos phi)` the vertical row of `Ry(theta) Rx(phi)` (yaw does
+    /// not move the vertical).
+    fn eval_outputs<T: Real>(&self, x: &[T], _u: &[T], xdot: &[T], out: &mut [T]) {
+        let (phi, theta) = (x[6], x[7]);
+        let (phid, thetad) = (xdot[6], xdot[7]);
+        let (sphi, cphi) = (phi.sin(), phi.cos());
+        let (sth, cth) = (theta.sin(), theta.cos());
+        let r3 = [-sth, cth * sphi, cth * cphi];
+        let r3d = [
+            -cth * thetad,
+            -sth * thetad * sphi + cth * cphi * phid,
+            -sth * thetad * cphi - cth * sphi * phid,
+        ];
+        let mut acc = T::cst(0.0);
+        for i in 0..3 {
+            acc += r3d[i] * x[3 + i] + r3[i] * xdot[3 + i];
+        }
+        if let Some(o) = out.first_mut() {
+            *o = acc;
+        }
     }
 }
 

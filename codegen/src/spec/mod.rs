@@ -21,7 +21,9 @@
 //!
 //! [trim]
 //! free = ["A", "dA", "Vo"]         # solved for at every grid point
-//! targets = ["w", "p", "q"]        # derivatives that must vanish
+//! targets = ["w", "p", "q"]        # derivatives that must vanish, or model
+//!                                  # outputs (RoboFly: "vertical_acceleration",
+//!                                  # the world-frame Z'')
 //! initial = { A = 129.0 }          # initial guesses / other fixed values
 //!
 //! [constraints]

@@ -570,13 +570,16 @@ pub(super) fn resolve(file: &Path, text: &str, raw: RawSpec) -> Result<Spec, Spe
         }
         (Some(t), ModelSpec::Nonlinear(_)) => {
             let known = |s: &String| states.contains(s) || inputs.contains(s);
-            for (list, span, what) in [
-                (t.free.get_ref(), t.free.span(), "trim.free"),
-                (t.targets.get_ref(), t.targets.span(), "trim.targets"),
-            ] {
-                if let Some(bad) = list.iter().find(|s| !known(s) || (what == "trim.targets" && !states.contains(s))) {
-                    return Err(cx.err(span, format!("{what}: unknown {} '{bad}'", if what == "trim.targets" { "state" } else { "variable" })));
-                }
+            let outputs: Vec<String> = match &model {
+                ModelSpec::Nonlinear(m) => m.output_names().to_vec(),
+                ModelSpec::Linear(_) => Vec::new(),
+            };
+            if let Some(bad) = t.free.get_ref().iter().find(|s| !known(s)) {
+                return Err(cx.err(t.free.span(), format!("trim.free: unknown variable '{bad}'")));
+            }
+            if let Some(bad) = t.targets.get_ref().iter().find(|s| !states.contains(s) && !outputs.contains(s)) {
+                let names: Vec<&str> = states.iter().chain(&outputs).map(String::as_str).collect();
+                return Err(cx.err(t.targets.span(), format!("trim.targets: unknown state or output '{bad}' (known: {})", names.join(", "))));
             }
             if let Some(ax) = axes.iter().find(|a| t.free.get_ref().contains(&a.variable)) {
                 return Err(cx.err(t.free.span(), format!("'{}' is a scheduling variable and cannot be free in the trim", ax.variable)));
