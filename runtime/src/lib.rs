@@ -9,8 +9,8 @@
 //!   outside);
 //! - [`Schedule::control`]: the law `u = u_trim(s) - K(s) (x - x_ref)`
 //!   followed by the exact Euclidean projection onto the input polytope
-//!   `G u <= h` ([`InputConstraints::project`], a bounded primal active-set
-//!   method);
+//!   `G u <= h` ([`InputConstraints::project`]: a dual active-set method,
+//!   with a bounded primal active-set method as its certified fallback);
 //! - [`Mpc::solve`]: the condensed MPC with input limits, by ADMM with a
 //!   fixed iteration count over generator-made tables, warm-started, its
 //!   first input projected onto the limits;
