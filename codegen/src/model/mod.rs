@@ -127,40 +127,6 @@ pub fn extended_jacobian_columns<M: Dynamics + ?Sized>(
     j
 }
 
-/// Selected columns of `[A B]`: variable `v < nx` is state `v`, otherwise
-/// input `v - nx`. One dual pass per column (the trim needs only the
-/// columns of its free variables).
-pub fn jacobian_columns<M: Dynamics + ?Sized>(
-    model: &M,
-    x: &[f64],
-    u: &[f64],
-    vars: &[usize],
-) -> Mat<f64> {
-    let n = model.nx();
-    let mut j = Mat::<f64>::zeros(n, vars.len());
-    let mut out = vec![Dual::cst(0.0); n];
-    let mut xd: Vec<Dual> = x.iter().map(|&v| Dual::cst(v)).collect();
-    let mut ud: Vec<Dual> = u.iter().map(|&v| Dual::cst(v)).collect();
-    for (c, &v) in vars.iter().enumerate() {
-        let seed = |d: &mut Dual, on: bool| d.eps = if on { 1.0 } else { 0.0 };
-        if v < n {
-            seed(&mut xd[v], true);
-        } else {
-            seed(&mut ud[v - n], true);
-        }
-        model.eval(&xd, &ud, &mut out);
-        for (i, o) in out.iter().enumerate() {
-            j[(i, c)] = o.eps;
-        }
-        if v < n {
-            seed(&mut xd[v], false);
-        } else {
-            seed(&mut ud[v - n], false);
-        }
-    }
-    j
-}
-
 /// The built-in models.
 #[derive(Debug, Clone)]
 pub enum Model {

@@ -4,36 +4,27 @@
 
 use super::plant::{idx, NX};
 use super::scenario::Mocap;
+use crate::design::mpc::tune::SplitMix;
 
-/// Deterministic random numbers (SplitMix64 with Box-Muller normals).
+/// Deterministic random numbers: the generator's SplitMix64 with
+/// Box-Muller normals.
 #[derive(Debug, Clone)]
 pub struct Rng {
-    state: u64,
+    mix: SplitMix,
     spare: Option<f64>,
 }
 
 impl Rng {
     /// Seeded generator; `stream` separates independent uses of one seed.
     pub fn new(seed: u64, stream: u64) -> Self {
-        let mut r = Self {
-            state: seed ^ stream.wrapping_mul(0xd1b5_4a32_d192_ed03),
-            spare: None,
-        };
-        r.next_u64();
-        r
-    }
-
-    fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        let mut mix = SplitMix::new(seed ^ stream.wrapping_mul(0xd1b5_4a32_d192_ed03));
+        mix.next_u64();
+        Self { mix, spare: None }
     }
 
     /// Uniform in `(0, 1]`.
     fn uniform(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+        ((self.mix.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
     }
 
     /// Standard normal.
