@@ -55,7 +55,7 @@ fn admm_times(d: &MpcDesign, x0s: &[Vec<f64>]) -> Result<Vec<f64>, String> {
             .iter()
             .map(|x0| {
                 let x: [f32; 10] = core::array::from_fn(|i| x0[i] as f32);
-                let mut mem = VecMemory::<f32>::new(d.qp.nv(), d.qp.nz());
+                let mut mem = VecMemory::<f32>::new(d.qp.nv());
                 let mut u = [0.0f32; 3];
                 time_min(|| {
                     mem.reset();
@@ -111,10 +111,12 @@ fn run(path: &Path) -> Result<Value, String> {
             best
         })
         .collect();
-    let (nv, nz) = (d.qp.nv(), d.qp.nz());
-    let per_iteration = nv * nv + 2 * nz * d.qp.nu + nv;
+    let nv = d.qp.nv();
+    // Douglas-Rachford: M (2z - t^) per iteration (plus N stage projections,
+    // not multiply-adds), the two state gains once per solve
+    let per_iteration = nv * nv;
     let iterations = d.tuning.iterations as usize;
-    let per_solve = iterations * per_iteration + 2 * nv * d.qp.nx + nz * d.qp.nu;
+    let per_solve = iterations * per_iteration + 2 * nv * d.qp.nx;
     Ok(json!({
         "admm_ns": stats(admm),
         "clarabel_ns": stats(clarabel),

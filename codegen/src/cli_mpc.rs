@@ -221,7 +221,8 @@ fn export_qp(
         "input_constraints": { "G": rows(&d.g), "h": d.h },
         "admm": {
             "rho": t.rho,
-            "sigma": d.admm.sigma,
+            "momentum": d.admm.momentum,
+            "start": d.admm.start,
             "alpha": d.admm.alpha,
             "iterations": t.iterations,
             "tolerance": t.tolerance,

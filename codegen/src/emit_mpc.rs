@@ -16,8 +16,14 @@ pub fn table_bytes(d: &MpcDesign, p: Precision) -> usize {
         Precision::F64 => 8,
     };
     let (nx, nu, nc, nv) = (d.qp.nx, d.qp.nu, d.qp.nc, d.qp.nv());
-    // M, -M F, -H^-1 F; trims; limits; scales and stage rows/bounds; 4 settings
-    w * (nv * nv + 2 * nv * nx + nx + nu + nc * (nu + 1) + nu + nc * (nu + 1) + 4)
+    // M, -(H + rho I)^-1 F, -H^-1 F; trims; limits; scales and stage rows/bounds;
+    // 4 settings; the closed-form pieces and their 3 per-input vectors
+    let coupled = d
+        .admm
+        .coupled
+        .as_ref()
+        .map_or(0, |c| 2 * c.pieces.len() + 3 * nu);
+    w * (nv * nv + 2 * nv * nx + nx + nu + nc * (nu + 1) + nu + nc * (nu + 1) + 4 + coupled)
 }
 
 /// One line for the file header and the report: what the tuning chose and
@@ -74,12 +80,44 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
         floats(&row, p)
     });
     let stage_bounds = floats(&t.stage_bounds, p);
-    let (rho, rho_inv, sigma, alpha) = (
+    let (rho, alpha, momentum, start) = (
         float_expr(t.rho, p),
-        float_expr(1.0 / t.rho, p),
-        float_expr(t.sigma, p),
         float_expr(t.alpha, p),
+        float_expr(t.momentum, p),
+        float_expr(t.start, p),
     );
+    let (coupled_items, coupled) = match &t.coupled {
+        None => (quote!(), quote!(None)),
+        Some(c) => {
+            let n = usize_lit(c.pieces.len());
+            let pieces = c.pieces.iter().map(|&(mask, k, w)| {
+                let mask = proc_macro2::Literal::u32_unsuffixed(mask);
+                let (k, w) = (float_expr(k, p), float_expr(w, p));
+                quote!(gainsched_runtime::Piece { mask: #mask, constant: #k, inv_weight: #w })
+            });
+            let reflected = &c.reflected;
+            let (centre, lower, weight) = (
+                floats(&c.centre, p),
+                floats(&c.lower, p),
+                floats(&c.weight, p),
+            );
+            (
+                quote! {
+                    /// The pieces of the stage limits' closed-form projection (see `gainsched_runtime::CoupledBox`).
+                    pub static MPC_PIECES: [gainsched_runtime::Piece<#ty>; #n] = [#(#pieces),*];
+                },
+                quote! {
+                    Some(gainsched_runtime::CoupledBox {
+                        reflected: [#(#reflected),*],
+                        centre: #centre,
+                        lower: #lower,
+                        weight: #weight,
+                        pieces: &MPC_PIECES,
+                    })
+                },
+            )
+        }
+    };
     let iterations = proc_macro2::Literal::u32_unsuffixed(t.iterations);
     let mpc_doc = doc(&format!(
         "The condensed MPC (see `gainsched_runtime::Mpc`).\n\n{}.",
@@ -92,14 +130,15 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
         pub const MPC_NV: usize = #nv;
         /// Constraint rows of the condensed QP, `MPC_HORIZON * NC`.
         pub const MPC_NZ: usize = #nz;
-        /// The ADMM memory the MPC needs (one per controller: it carries the warm start).
-        pub type MpcWorkspace = gainsched_runtime::AdmmWorkspace<#ty, MPC_NV, MPC_NZ>;
-        /// `M = (H + sigma I + rho C'C)^-1` in scaled coordinates, row-major.
+        /// The memory the MPC needs (one per controller: it carries the warm start).
+        pub type MpcWorkspace = gainsched_runtime::AdmmWorkspace<#ty, MPC_NV>;
+        /// `M = rho (H + rho I)^-1` in scaled coordinates, row-major.
         pub static MPC_KKT_INVERSE: [#ty; MPC_NV * MPC_NV] = [];
-        /// `-M F`, row-major (`MPC_NV x NX`).
+        /// `-(H + rho I)^-1 F`, row-major (`MPC_NV x NX`).
         pub static MPC_STATE_GAIN: [#ty; MPC_NV * NX] = [];
         /// `-H^-1 F`, row-major (`MPC_NV x NX`): the unconstrained optimum.
         pub static MPC_UNCONSTRAINED_GAIN: [#ty; MPC_NV * NX] = [];
+        #coupled_items
         #mpc_doc
         pub static MPC: gainsched_runtime::Mpc<'static, #ty, NX, NU, NC> = gainsched_runtime::Mpc {
             format_version: gainsched_runtime::FORMAT_VERSION,
@@ -111,16 +150,19 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
                 h: #h,
             },
             input_scale: #scale,
-            stage_rows: [#(#stage_rows),*],
-            stage_bounds: #stage_bounds,
+            scaled_limits: gainsched_runtime::InputConstraints {
+                g: [#(#stage_rows),*],
+                h: #stage_bounds,
+            },
+            coupled: #coupled,
             kkt_inverse: &MPC_KKT_INVERSE,
             state_gain: &MPC_STATE_GAIN,
             unconstrained_gain: &MPC_UNCONSTRAINED_GAIN,
             settings: gainsched_runtime::AdmmSettings {
                 rho: #rho,
-                rho_inv: #rho_inv,
-                sigma: #sigma,
                 alpha: #alpha,
+                momentum: #momentum,
+                start: #start,
                 iterations: #iterations,
             },
         };

@@ -275,6 +275,16 @@ fn bad_mpc_sections_name_file_line_and_column() {
     assert!(e.contains("mpc.admm.rho"), "{e}");
     let e = spec_error("[mpc]\nhorizon = 10\n[mpc.admm]\nalpha = 2.5");
     assert!(e.contains("mpc.admm.alpha"), "{e}");
+    let e = spec_error("[mpc]\nhorizon = 10\n[mpc.admm]\nmomentum = 1.0");
+    assert!(
+        e.contains("mpc.admm.momentum = 1: must be in [0, 1)"),
+        "{e}"
+    );
+    let e = spec_error("[mpc]\nhorizon = 10\n[mpc.admm]\nsigma = 1e-6");
+    assert!(
+        e.contains("sigma"),
+        "the former proximal weight is an unknown key: {e}"
+    );
     let e = spec_error("[mpc]\nhorizon = 10\npoint = { w = 1.0 }");
     assert!(e.contains("not a scheduling variable"), "{e}");
     let e = spec_error("[mpc]\nhorizon = 10\npoint = { u = 0.0, theta = 45.0 }");
@@ -295,4 +305,39 @@ fn an_unreachable_tolerance_is_an_error_not_a_silent_table() {
     let e = mpc::design(&s, None).unwrap_err();
     assert!(matches!(e, MpcError::Tuning(_)), "{e}");
     assert!(e.to_string().contains("max_iterations = 5"), "{e}");
+}
+
+/// The envelope's limits (`A >= 0`, `A ± dA ± Vo <= 250`, `A <= 250`) are
+/// recognized as lower bounds plus one coupled row, so the target projects
+/// each stage in closed form; limits without that structure are not (and
+/// use the exact active-set projection). Reference: the structure of
+/// MODEL.md's limits; the closed form itself is checked against the
+/// active-set projection inside `recognize_coupled` and in the runtime.
+#[test]
+fn the_envelope_limits_have_the_closed_form_projection() {
+    use gainsched_codegen::design::mpc::admm::recognize_coupled;
+    let (_, d) = envelope();
+    let c = d.admm.coupled.as_ref().expect("recognized");
+    assert_eq!(
+        c.reflected,
+        [false, true, true],
+        "A linear, dA and Vo reflected"
+    );
+    assert_eq!(c.pieces.len(), 7);
+    // a polytope that is not of the form (the generic rows of the runtime's
+    // coupled test QP), and a box
+    let generic = faer::Mat::from_fn(4, 2, |i, j| {
+        [[1.0, 1.0], [1.0, -1.0], [-1.0, 0.3], [-0.2, -1.0]][i][j]
+    });
+    assert_eq!(recognize_coupled(&generic, &[2.0, 2.0, 1.5, 1.8]), None);
+    let boxes = faer::Mat::from_fn(4, 2, |i, j| {
+        [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]][i][j]
+    });
+    assert_eq!(recognize_coupled(&boxes, &[1.0; 4]), None);
+    // the same diamond with one row's bound changed is no longer symmetric
+    let rows = &d.admm.stage_rows;
+    let mut bounds = d.admm.stage_bounds.clone();
+    assert!(recognize_coupled(rows, &bounds).is_some());
+    bounds[3] *= 0.9;
+    assert_eq!(recognize_coupled(rows, &bounds), None);
 }

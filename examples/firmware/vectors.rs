@@ -283,13 +283,25 @@ pub fn tables_digest() -> u32 {
     h.rows(&m.constraints.g);
     h.floats(&m.constraints.h);
     h.floats(&m.input_scale);
-    h.rows(&m.stage_rows);
-    h.floats(&m.stage_bounds);
+    h.rows(&m.scaled_limits.g);
+    h.floats(&m.scaled_limits.h);
+    if let Some(c) = &m.coupled {
+        for r in c.reflected {
+            h.word(u32::from(r));
+        }
+        h.floats(&c.centre);
+        h.floats(&c.lower);
+        h.floats(&c.weight);
+        for p in c.pieces {
+            h.word(p.mask);
+            h.floats(&[p.constant, p.inv_weight]);
+        }
+    }
     h.floats(m.kkt_inverse);
     h.floats(m.state_gain);
     h.floats(m.unconstrained_gain);
     let a = &m.settings;
-    h.floats(&[a.rho, a.rho_inv, a.sigma, a.alpha]);
+    h.floats(&[a.rho, a.alpha, a.momentum, a.start]);
     h.word(a.iterations);
     h.0
 }

@@ -53,6 +53,29 @@ fn bench(c: &mut Criterion) {
             black_box(sched.lookup(&s, &mut k, &mut xt, &mut ut))
         })
     });
+    // The MPC (N = 10), cold: a 1 cm offset (no limit active) and the
+    // firmware's `saturate-high` state (w = -150 m/s, phi = 2 rad).
+    let mpc = &envelope::MPC;
+    for (name, dx) in [
+        ("mpc_cold_inside", [(1, 0.01)]),
+        ("mpc_cold_saturated", [(5, -150.0)]),
+    ] {
+        let mut xm = mpc.x_trim;
+        for (i, d) in dx {
+            xm[i] += d;
+        }
+        if name.ends_with("saturated") {
+            xm[6] = 2.0;
+        }
+        let x_ref = mpc.x_trim;
+        let mut ws = envelope::MpcWorkspace::new();
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                ws.reset();
+                black_box(mpc.solve(black_box(&xm), &x_ref, &mut ws, &mut u))
+            })
+        });
+    }
     g.finish();
 }
 

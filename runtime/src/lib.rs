@@ -11,9 +11,10 @@
 //!   followed by the exact Euclidean projection onto the input polytope
 //!   `G u <= h` ([`InputConstraints::project`]: a dual active-set method,
 //!   with a bounded primal active-set method as its certified fallback);
-//! - [`Mpc::solve`]: the condensed MPC with input limits, by ADMM with a
-//!   fixed iteration count over generator-made tables, warm-started, its
-//!   first input projected onto the limits;
+//! - [`Mpc::solve`]: the condensed MPC with input limits, by a
+//!   Douglas-Rachford (ADMM) splitting with a fixed iteration count over
+//!   generator-made tables, warm-started, its first input projected onto
+//!   the limits;
 //! - [`Status`]: what happened, as a bit set.
 //!
 //! # Numbers that are not finite
@@ -40,6 +41,7 @@
 #![deny(clippy::unwrap_used, clippy::indexing_slicing, clippy::panic)]
 
 mod constraints;
+mod coupled;
 mod interp;
 mod law;
 mod mpc;
@@ -50,8 +52,9 @@ mod status;
 mod validate;
 
 pub use constraints::InputConstraints;
+pub use coupled::{CoupledBox, Piece};
 pub use law::lqr_law;
-pub use mpc::{AdmmMemory, AdmmParts, AdmmSettings, AdmmWorkspace, Mpc, MpcSolve};
+pub use mpc::{AdmmMemory, AdmmParts, AdmmSettings, AdmmWorkspace, Mpc, MpcSolve, Observer};
 pub use project::{Projection, ProjectionOutcome};
 pub use scalar::Scalar;
 pub use schedule::Schedule;

@@ -1,5 +1,5 @@
-//! The condensed MPC with input limits, solved on the target by ADMM with a
-//! fixed iteration count.
+//! The condensed MPC with input limits, solved on the target by a
+//! fixed-iteration Douglas-Rachford (ADMM) splitting.
 //!
 //! # The problem
 //! The generator condenses the MPC at one operating point (see
@@ -7,76 +7,88 @@
 //! `U = [du_0; ...; du_{N-1}]` (`NV = N NU` entries):
 //!
 //! ```text
-//! minimize 1/2 U' H U + q' U   subject to   C U <= b,     q = F (x - x_ref),
+//! minimize 1/2 U' H U + q' U   subject to   du_k in S (every stage k),   q = F (x - x_ref),
 //! ```
 //!
-//! where every stage carries the same `NC` rows `G du_k <= h - G u_trim`
-//! (boxes are rows too). The tables hold it after an exact diagonal change of
-//! variables, `du = D v` per input (`D` = [`Mpc::input_scale`], the same at
-//! every stage) and a positive scaling of each row, so that one `rho` suits
-//! all rows; the scaled problem has the same solution.
+//! where `S = {du : G du <= h - G u_trim}` is the input polytope around the
+//! trim. The tables hold it after an exact diagonal change of variables,
+//! `du = D v` per input (`D` = [`Mpc::input_scale`], the same at every
+//! stage); the scaled problem has the same solution.
 //!
-//! # The iteration (OSQP's splitting, `rho` used once)
-//! With `z = C v` split off and `y` its scaled multiplier, one iteration is
+//! # The iteration (the split is on the inputs themselves)
+//! With `P` the Euclidean projection onto `S` (in `v`) of every stage, and
+//! `M = rho (H + rho I)^-1`, `w = -(H + rho I)^-1 F dx` precomputed:
 //!
 //! ```text
-//! v~ = M (sigma v + C'(rho z - y)) + w,       M = (H + sigma I + rho C'C)^-1,  w = -M F dx
-//! z~ = alpha C v~ + (1 - alpha) z
-//! v  = alpha v~ + (1 - alpha) v
-//! z+ = min(z~ + y / rho, b)
-//! y  = y + rho (z~ - z+) = rho (z~ + y / rho - z+),   z = z+
+//! t^ = t + beta (t - t_prev)          momentum
+//! z  = P(t^)                          stage by stage
+//! v~ = M (2 z - t^) + w               = argmin 1/2 v'Hv + q'v + rho/2 |v - (2z - t^)|^2
+//! t_prev = t,   t = t^ + alpha (v~ - z)
 //! ```
 //!
-//! Its fixed points are exactly the KKT points of the QP above: `rho` and
-//! `sigma` only shape the path (they appear in `M` and in the update, never in
-//! the cost), unlike schemes that add `rho` to the weights and then converge
-//! to a different problem. `M` and `-M F` come precomputed from the
-//! generator ([`Mpc::kkt_inverse`], [`Mpc::state_gain`]).
+//! A fixed point has `v~ = z` and `H z + q + rho (t - z) = 0` with
+//! `rho (t - z)` in the normal cone of the limits at `z`: exactly the KKT
+//! conditions of the QP above. `rho`, `alpha` and `beta` only shape the path;
+//! nothing is added to the cost, unlike schemes that put `rho` into the
+//! weights and then converge to a different problem. The answer is
+//! `u = u_trim + D P(t_0)`.
+//!
+//! # Cold and warm starts
+//! Cold: `t = z0 + b0 (v_u - z0)` (computed as `v_u + (b0 - 1)(v_u - z0)`) with `v_u` the unconstrained optimum and
+//! `z0 = P(v_u)` (`b0` = [`AdmmSettings::start`]; exact at once when no limit
+//! binds). Warm: the previous `t` shifted by one stage (the last repeated).
 //!
 //! # Cost and determinism
-//! Every call runs exactly [`AdmmSettings::iterations`] iterations, in a fixed
-//! order: per iteration `NV^2 + 2 N NC NU + NV` multiply-adds plus `O(N NC)`
-//! element operations, and `NV NX` once per call. The only data-dependent
-//! work is the final projection of the first input (at most
-//! `3 (NC + NU) + 4` active-set steps of `O(NC NU^2)`).
+//! Every call runs exactly [`AdmmSettings::iterations`] iterations in a fixed
+//! order: per iteration `NV^2` multiply-adds, `4 NV` element operations and
+//! `N` stage projections; `2 NV NX` multiply-adds once per call. With
+//! [`Mpc::coupled`] (the generator recognized the limits as lower bounds plus
+//! one coupled row, as the RoboFly's are) a stage projection is the
+//! closed form of [`CoupledBox`], `(2^NU - 1) NU + 3 NU` operations without
+//! a data-dependent branch; otherwise it is the exact active-set projection
+//! ([`InputConstraints::project`], at most `3 (NC + NU) + 4` steps of
+//! `O(NC NU^2)`), whose cost depends on how many rows are active.
 //!
 //! # The guarantee
-//! The returned first input `u = u_trim + D v_0` is passed through the exact
-//! projection onto `G u <= h` ([`InputConstraints::project`]), so it satisfies
-//! the limits (up to the crate's `f32` feasibility tolerance) whatever the
-//! iteration count. A NaN or infinite state or reference, or an iteration
-//! that overflows, gives the trim input, [`Status::FALLBACK`] and
+//! The returned first input `u = u_trim + D P(t_0)` is passed through the
+//! exact projection onto `G u <= h` ([`InputConstraints::project`]), so it
+//! satisfies the limits (up to the crate's `f32` feasibility tolerance)
+//! whatever the iteration count. A NaN or infinite state or reference, or an
+//! iteration that overflows, gives the trim input, [`Status::FALLBACK`] and
 //! [`Status::NON_FINITE_STATE`], and resets the warm start.
 
 use crate::constraints::InputConstraints;
+use crate::coupled::CoupledBox;
 use crate::project::ProjectionOutcome;
 use crate::scalar::{all_finite, Scalar};
 use crate::status::Status;
 use crate::FORMAT_VERSION;
 
-/// The ADMM parameters, chosen by the generator (`auto`: by comparing with an
-/// interior-point solution on sampled initial states) or given in the spec.
+/// The splitting's parameters, chosen by the generator (`auto`: by comparing
+/// with an interior-point solution on sampled initial states) or given in
+/// the spec.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AdmmSettings<T> {
-    /// Penalty `rho > 0` of the constraint split (in the scaled coordinates).
+    /// The penalty `rho > 0` that [`Mpc::kkt_inverse`] and
+    /// [`Mpc::state_gain`] were built with (scaled coordinates);
+    /// informational, the loop does not read it.
     pub rho: T,
-    /// `1 / rho`, precomputed so that the loop has no division.
-    pub rho_inv: T,
-    /// Proximal weight `sigma >= 0` on the primal step.
-    pub sigma: T,
-    /// Over-relaxation `alpha` in `(0, 2)`; `1` is plain ADMM.
+    /// Relaxation `alpha` in `(0, 2)`; `1` is plain Douglas-Rachford.
     pub alpha: T,
+    /// Momentum `beta >= 0` on the split variable.
+    pub momentum: T,
+    /// Cold-start blend `b0 >= 0`: `t = z0 + b0 (v_u - z0)`.
+    pub start: T,
     /// Iterations per call, always all of them (no early exit).
     pub iterations: u32,
 }
 
-/// A condensed MPC at one operating point, with its ADMM tables. Generated
-/// code holds one as a `static` (lifetime `'static`); host tools build one
-/// over their own buffers.
+/// A condensed MPC at one operating point, with its tables. Generated code
+/// holds one as a `static` (lifetime `'static`); host tools build one over
+/// their own buffers.
 ///
 /// Dimensions: `NX` states, `NU` inputs, `NC` constraint rows per stage; the
-/// horizon `N` is [`Mpc::horizon`], so the QP has `NV = N NU` variables and
-/// `NZ = N NC` rows.
+/// horizon `N` is [`Mpc::horizon`], so the QP has `NV = N NU` variables.
 #[derive(Clone, Copy, Debug)]
 pub struct Mpc<'a, T, const NX: usize, const NU: usize, const NC: usize> {
     /// Must equal [`FORMAT_VERSION`]; otherwise every call reports
@@ -96,51 +108,55 @@ pub struct Mpc<'a, T, const NX: usize, const NU: usize, const NC: usize> {
     pub constraints: InputConstraints<T, NU, NC>,
     /// `D`: input deviation per unit of the scaled variable, `du = D v`.
     pub input_scale: [T; NU],
-    /// The scaled stage rows `E G D` (row `i` scaled by `E_i > 0`).
-    pub stage_rows: [[T; NU]; NC],
-    /// The scaled stage bounds `E (h - G u_trim)` (all `>= 0`: the trim is
-    /// feasible).
-    pub stage_bounds: [T; NC],
-    /// `M = (H + sigma I + rho C'C)^-1` in the scaled coordinates, `NV x NV`,
-    /// row-major.
+    /// The limits in the scaled variable: rows `E G D`, bounds
+    /// `E (h - G u_trim)` (row `i` scaled by `E_i > 0`; all bounds `>= 0`: the
+    /// trim is feasible). The stage projection when `coupled` is `None`.
+    pub scaled_limits: InputConstraints<T, NU, NC>,
+    /// The same set in the closed form of [`CoupledBox`], when the generator
+    /// recognized it (and checked it against `scaled_limits`).
+    pub coupled: Option<CoupledBox<'a, T, NU>>,
+    /// `M = rho (H + rho I)^-1` in the scaled coordinates, `NV x NV`,
+    /// row-major, stage-major order.
     pub kkt_inverse: &'a [T],
-    /// `-M F`, `NV x NX`, row-major: `w = state_gain (x - x_ref)`.
+    /// `-(H + rho I)^-1 F`, `NV x NX`, row-major: `w = state_gain (x - x_ref)`.
     pub state_gain: &'a [T],
     /// `-H^-1 F`, `NV x NX`, row-major: the unconstrained optimum
-    /// `v = unconstrained_gain (x - x_ref)`, where a cold start begins.
+    /// `v_u = unconstrained_gain (x - x_ref)`, where a cold start begins.
     pub unconstrained_gain: &'a [T],
-    /// The ADMM parameters.
+    /// The parameters.
     pub settings: AdmmSettings<T>,
 }
+
+/// Receives `(k, du0)` after iteration `k` of [`Mpc::solve_observed`].
+pub type Observer<'o, T, const NU: usize> = &'o mut dyn FnMut(u32, &[T; NU]);
 
 /// Outcome of one [`Mpc::solve`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct MpcSolve {
     /// What happened (see [`Mpc::solve`]).
     pub status: Status,
-    /// ADMM iterations run: [`AdmmSettings::iterations`], or 0 when the
-    /// solver did not run (fallback before the loop, invalid tables).
+    /// Iterations run: [`AdmmSettings::iterations`], or 0 when the solver
+    /// did not run (fallback before the loop, invalid tables).
     pub iterations: u32,
 }
 
-/// The mutable parts of an ADMM workspace, borrowed for one call.
-///
-/// `v`, `w`, `rhs`, `vt` have `NV` entries, `z` and `y` have `NZ`.
+/// The mutable parts of a workspace, borrowed for one call; every slice has
+/// `NV` entries.
 #[derive(Debug)]
 pub struct AdmmParts<'w, T> {
-    /// Scaled primal iterate (the warm start carries it over).
-    pub v: &'w mut [T],
-    /// Split constraint values.
+    /// The split variable `t` (the warm start carries it over).
+    pub t: &'w mut [T],
+    /// Its previous value (momentum).
+    pub t_prev: &'w mut [T],
+    /// Scratch: the projections `z`.
     pub z: &'w mut [T],
-    /// Scaled multipliers.
-    pub y: &'w mut [T],
-    /// Scratch: the constant term `w` of the primal step.
-    pub w: &'w mut [T],
-    /// Scratch: the right-hand side of the primal step.
-    pub rhs: &'w mut [T],
-    /// Scratch: the primal step.
+    /// Scratch: `t^`, then `2 z - t^`.
+    pub r: &'w mut [T],
+    /// Scratch: the primal step `v~`.
     pub vt: &'w mut [T],
-    /// `true` when `v`, `z`, `y` hold the previous call's solution.
+    /// Scratch: the constant term `w`.
+    pub w: &'w mut [T],
+    /// `true` when `t` holds the previous call's solution.
     pub warm: &'w mut bool,
 }
 
@@ -151,31 +167,31 @@ pub trait AdmmMemory<T> {
     fn parts(&mut self) -> AdmmParts<'_, T>;
 }
 
-/// Fixed-size ADMM memory: `NV = N NU` and `NZ = N NC` (generated modules
-/// define the matching type alias). Keep one per controller and pass it to
-/// every call: it carries the warm start.
+/// Fixed-size memory for `NV = N NU` variables (generated modules define the
+/// matching type alias). Keep one per controller and pass it to every call:
+/// it carries the warm start.
 #[derive(Clone, Debug)]
-pub struct AdmmWorkspace<T, const NV: usize, const NZ: usize> {
-    v: [T; NV],
-    z: [T; NZ],
-    y: [T; NZ],
-    w: [T; NV],
-    rhs: [T; NV],
+pub struct AdmmWorkspace<T, const NV: usize> {
+    t: [T; NV],
+    t_prev: [T; NV],
+    z: [T; NV],
+    r: [T; NV],
     vt: [T; NV],
+    w: [T; NV],
     warm: bool,
 }
 
-impl<T: Scalar, const NV: usize, const NZ: usize> AdmmWorkspace<T, NV, NZ> {
-    /// A cold workspace (zeros; the first call starts from `U = 0`).
+impl<T: Scalar, const NV: usize> AdmmWorkspace<T, NV> {
+    /// A cold workspace.
     #[must_use]
     pub const fn new() -> Self {
         Self {
-            v: [T::ZERO; NV],
-            z: [T::ZERO; NZ],
-            y: [T::ZERO; NZ],
-            w: [T::ZERO; NV],
-            rhs: [T::ZERO; NV],
+            t: [T::ZERO; NV],
+            t_prev: [T::ZERO; NV],
+            z: [T::ZERO; NV],
+            r: [T::ZERO; NV],
             vt: [T::ZERO; NV],
+            w: [T::ZERO; NV],
             warm: false,
         }
     }
@@ -186,21 +202,21 @@ impl<T: Scalar, const NV: usize, const NZ: usize> AdmmWorkspace<T, NV, NZ> {
     }
 }
 
-impl<T: Scalar, const NV: usize, const NZ: usize> Default for AdmmWorkspace<T, NV, NZ> {
+impl<T: Scalar, const NV: usize> Default for AdmmWorkspace<T, NV> {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl<T: Scalar, const NV: usize, const NZ: usize> AdmmMemory<T> for AdmmWorkspace<T, NV, NZ> {
+impl<T: Scalar, const NV: usize> AdmmMemory<T> for AdmmWorkspace<T, NV> {
     fn parts(&mut self) -> AdmmParts<'_, T> {
         AdmmParts {
-            v: &mut self.v,
+            t: &mut self.t,
+            t_prev: &mut self.t_prev,
             z: &mut self.z,
-            y: &mut self.y,
-            w: &mut self.w,
-            rhs: &mut self.rhs,
+            r: &mut self.r,
             vt: &mut self.vt,
+            w: &mut self.w,
             warm: &mut self.warm,
         }
     }
@@ -226,7 +242,7 @@ impl<T, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX, NU, NC
     /// `const fn`, so generated code asserts it at compile time.
     #[must_use]
     pub const fn layout_ok(&self) -> bool {
-        if self.format_version != FORMAT_VERSION || NU == 0 || NX == 0 || NC == 0 {
+        if self.format_version != FORMAT_VERSION || NU == 0 || NX == 0 || NC == 0 || NU > 16 {
             return false;
         }
         let Some((nv, _)) = self.dims() else {
@@ -250,11 +266,11 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
     ///
     /// Never panics and never allocates. Unless [`Status::INVALID_TABLE`] is
     /// returned, `u` is finite and passes [`InputConstraints::is_feasible`]:
-    /// - normal case: `u` is the projection onto `G u <= h` of the ADMM's
-    ///   first input after [`AdmmSettings::iterations`] iterations;
-    ///   [`Status::LIMITED`] when a first-stage limit is active (a positive
-    ///   multiplier, or the projection moved the input), with
-    ///   [`Status::INEXACT`] if the projection hit its iteration limit;
+    /// - normal case: `u` is the projection onto `G u <= h` of
+    ///   `u_trim + D P(t_0)` after [`AdmmSettings::iterations`] iterations;
+    ///   [`Status::LIMITED`] when a first-stage limit is active (`P` moved
+    ///   `t_0`, or the final projection moved the input), with
+    ///   [`Status::INEXACT`] if a projection hit its step limit;
     /// - NaN/inf in `x` or `x_ref`, or an overflow anywhere: `u = u_trim`,
     ///   [`Status::NON_FINITE_STATE`] and [`Status::FALLBACK`]; the warm
     ///   start is dropped;
@@ -270,20 +286,20 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
         mem: &mut W,
         u: &mut [T; NU],
     ) -> MpcSolve {
-        self.solve_observed(x, x_ref, mem, u, |_, _| {})
+        self.solve_observed(x, x_ref, mem, u, None)
     }
 
     /// [`Mpc::solve`], calling `observe(k, du0)` after every iteration `k`
-    /// (1-based) with the current unprojected first input deviation
-    /// `du0 = D v_0`. For tuning and diagnostics on the host; with a no-op
-    /// closure (what [`Mpc::solve`] passes) it compiles away.
-    pub fn solve_observed<W: AdmmMemory<T> + ?Sized, F: FnMut(u32, &[T; NU])>(
+    /// (1-based) with the first input deviation `du0 = D P(t_0)` that the
+    /// call would return (before the final projection) if it stopped there.
+    /// For tuning and diagnostics on the host; [`Mpc::solve`] passes `None`.
+    pub fn solve_observed<W: AdmmMemory<T> + ?Sized>(
         &self,
         x: &[T; NX],
         x_ref: &[T; NX],
         mem: &mut W,
         u: &mut [T; NU],
-        mut observe: F,
+        mut observe: Option<Observer<'_, T, NU>>,
     ) -> MpcSolve {
         let invalid = |u: &mut [T; NU]| {
             *u = if self.constraints.is_feasible(&self.u_trim) {
@@ -297,15 +313,13 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
             }
         };
         let p = mem.parts();
-        let Some((nv, nz)) = self.dims() else {
+        let Some((nv, _)) = self.dims() else {
             return invalid(u);
         };
         let sizes_ok = self.layout_ok()
-            && [&*p.v, &*p.w, &*p.rhs, &*p.vt]
+            && [&*p.t, &*p.t_prev, &*p.z, &*p.r, &*p.vt, &*p.w]
                 .iter()
-                .all(|s| s.len() == nv)
-            && p.z.len() == nz
-            && p.y.len() == nz;
+                .all(|s| s.len() == nv);
         if !sizes_ok || !self.constraints.is_feasible(&self.u_trim) {
             return invalid(u);
         }
@@ -318,7 +332,7 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
             }
         };
 
-        // dx and the constant term w = -M F dx.
+        // dx, the constant term w and (cold) the unconstrained optimum.
         let mut dx = [T::ZERO; NX];
         for ((d, xi), ri) in dx.iter_mut().zip(x.iter()).zip(x_ref.iter()) {
             *d = *xi - *ri;
@@ -326,145 +340,79 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
         if !(all_finite(x) && all_finite(x_ref) && all_finite(&dx)) {
             return fallback(u, p.warm, Status::NON_FINITE_STATE, 0);
         }
-        for (wi, row) in p.w.iter_mut().zip(self.state_gain.chunks_exact(NX)) {
-            let mut acc = T::ZERO;
-            for (g, d) in row.iter().zip(dx.iter()) {
-                acc += *g * *d;
-            }
-            *wi = acc;
-        }
+        mat_vec(self.state_gain, &dx, p.w);
         if !all_finite(p.w) {
             return fallback(u, p.warm, Status::NON_FINITE_STATE, 0);
         }
-
-        if *p.warm {
-            shift(p.v, NU);
-            shift(p.z, NC);
-            shift(p.y, NC);
-        } else {
-            // Cold start at the unconstrained optimum, its constraint values
-            // clipped to the bounds, no multipliers: exact at once when no
-            // limit binds, and close when few do.
-            for (vi, row) in p.v.iter_mut().zip(self.unconstrained_gain.chunks_exact(NX)) {
-                let mut acc = T::ZERO;
-                for (g, d) in row.iter().zip(dx.iter()) {
-                    acc += *g * *d;
-                }
-                *vi = acc;
-            }
-            for (v_k, z_k) in p.v.chunks_exact(NU).zip(p.z.chunks_exact_mut(NC)) {
-                for ((zi, row), b) in z_k
-                    .iter_mut()
-                    .zip(self.stage_rows.iter())
-                    .zip(self.stage_bounds.iter())
-                {
-                    let mut cz = T::ZERO;
-                    for (c, vj) in row.iter().zip(v_k.iter()) {
-                        cz += *c * *vj;
-                    }
-                    *zi = if cz > *b { *b } else { cz };
-                }
-            }
-            p.y.fill(T::ZERO);
-        }
-
         let s = &self.settings;
-        let one_minus_alpha = T::ONE - s.alpha;
-        for k in 1..=s.iterations {
-            // rhs = sigma v + C'(rho z - y), stage by stage (fixed-size
-            // stages, so that the small loops unroll).
-            for ((rhs_k, v_k), (z_k, y_k)) in p
-                .rhs
-                .chunks_exact_mut(NU)
-                .zip(p.v.chunks_exact(NU))
-                .zip(p.z.chunks_exact(NC).zip(p.y.chunks_exact(NC)))
-            {
-                let (Ok(rhs_k), Ok(v_k), Ok(z_k), Ok(y_k)) = (
-                    <&mut [T; NU]>::try_from(rhs_k),
-                    <&[T; NU]>::try_from(v_k),
-                    <&[T; NC]>::try_from(z_k),
-                    <&[T; NC]>::try_from(y_k),
-                ) else {
-                    continue;
-                };
-                let mut acc = [T::ZERO; NU];
-                for (a, vj) in acc.iter_mut().zip(v_k) {
-                    *a = s.sigma * *vj;
-                }
-                for ((row, zi), yi) in self.stage_rows.iter().zip(z_k).zip(y_k) {
-                    let t = s.rho * *zi - *yi;
-                    for (a, c) in acc.iter_mut().zip(row) {
-                        *a += *c * t;
-                    }
-                }
-                *rhs_k = acc;
+        let mut inexact = false;
+        if *p.warm {
+            shift(p.t, NU);
+        } else {
+            // t = z0 + b0 (v_u - z0) with z0 = P(v_u), written as
+            // v_u + (b0 - 1)(v_u - z0): exactly v_u where no limit binds
+            mat_vec(self.unconstrained_gain, &dx, p.vt);
+            inexact |= self.project_stages(p.vt, p.z).1;
+            let b1 = s.start - T::ONE;
+            for ((ti, vi), zi) in p.t.iter_mut().zip(p.vt.iter()).zip(p.z.iter()) {
+                *ti = *vi + b1 * (*vi - *zi);
             }
-            // vt = M rhs + w.
-            for ((vt_i, row), wi) in
+        }
+        p.t_prev.copy_from_slice(p.t);
+
+        for k in 1..=s.iterations {
+            // t^ = t + beta (t - t_prev), into r
+            for ((ri, ti), pi) in p.r.iter_mut().zip(p.t.iter()).zip(p.t_prev.iter()) {
+                *ri = *ti + s.momentum * (*ti - *pi);
+            }
+            inexact |= self.project_stages(p.r, p.z).1;
+            // r = 2 z - t^ (t^ is kept in t_prev's place below)
+            for ((ri, zi), pi) in p.r.iter_mut().zip(p.z.iter()).zip(p.t_prev.iter_mut()) {
+                let th = *ri;
+                *ri = (*zi + *zi) - th;
+                *pi = th;
+            }
+            // v~ = M r + w
+            for ((vi, row), wi) in
                 p.vt.iter_mut()
                     .zip(self.kkt_inverse.chunks_exact(nv))
                     .zip(p.w.iter())
             {
-                *vt_i = *wi + dot8(row, p.rhs);
+                *vi = *wi + dot8(row, p.r);
             }
-            // Relaxed constraint values, projection, multipliers, primal.
-            for ((vt_k, v_k), (z_k, y_k)) in
-                p.vt.chunks_exact(NU)
-                    .zip(p.v.chunks_exact_mut(NU))
-                    .zip(p.z.chunks_exact_mut(NC).zip(p.y.chunks_exact_mut(NC)))
+            // t_prev = t, t = t^ + alpha (v~ - z)
+            for (((ti, pi), vi), zi) in
+                p.t.iter_mut()
+                    .zip(p.t_prev.iter_mut())
+                    .zip(p.vt.iter())
+                    .zip(p.z.iter())
             {
-                let (Ok(vt_k), Ok(v_k), Ok(z_k), Ok(y_k)) = (
-                    <&[T; NU]>::try_from(vt_k),
-                    <&mut [T; NU]>::try_from(v_k),
-                    <&mut [T; NC]>::try_from(z_k),
-                    <&mut [T; NC]>::try_from(y_k),
-                ) else {
-                    continue;
-                };
-                for (((row, b), zi), yi) in self
-                    .stage_rows
-                    .iter()
-                    .zip(self.stage_bounds.iter())
-                    .zip(z_k.iter_mut())
-                    .zip(y_k.iter_mut())
-                {
-                    let mut cz = T::ZERO;
-                    for (c, vj) in row.iter().zip(vt_k.iter()) {
-                        cz += *c * *vj;
-                    }
-                    let zr = s.alpha * cz + one_minus_alpha * *zi;
-                    let trial = zr + s.rho_inv * *yi;
-                    let znew = if trial > *b { *b } else { trial };
-                    // y + rho (zr - znew), written so that an inactive row
-                    // gets exactly 0 (no rounding residue to carry over)
-                    *yi = s.rho * (trial - znew);
-                    *zi = znew;
-                }
-                for (vj, vtj) in v_k.iter_mut().zip(vt_k.iter()) {
-                    *vj = s.alpha * *vtj + one_minus_alpha * *vj;
-                }
+                let th = *pi;
+                *pi = *ti;
+                *ti = th + s.alpha * (*vi - *zi);
             }
-            if let Some(du0) = self.first_deviation(p.v) {
-                observe(k, &du0);
+            if let Some(f) = observe.as_mut() {
+                let (du0, _, _) = self.first_input(p.t);
+                f(k, &du0);
             }
         }
 
-        let candidate = self.first_deviation(p.v).map(|du0| {
-            let mut c = self.u_trim;
-            for (ci, di) in c.iter_mut().zip(du0.iter()) {
-                *ci += *di;
-            }
-            c
-        });
-        let candidate = match candidate {
-            Some(c) if all_finite(&c) && all_finite(p.v) && all_finite(p.y) && all_finite(p.z) => c,
-            _ => return fallback(u, p.warm, Status::NON_FINITE_STATE, s.iterations),
-        };
+        let (du0, moved, proj_inexact) = self.first_input(p.t);
+        let mut candidate = self.u_trim;
+        for (ci, di) in candidate.iter_mut().zip(du0.iter()) {
+            *ci += *di;
+        }
+        if !(all_finite(&candidate) && all_finite(p.t) && all_finite(p.t_prev)) {
+            return fallback(u, p.warm, Status::NON_FINITE_STATE, s.iterations);
+        }
         *p.warm = true;
 
         let mut status = Status::EMPTY;
-        if p.y.iter().take(NC).any(|yi| *yi > T::ZERO) {
+        if moved {
             status |= Status::LIMITED;
+        }
+        if inexact || proj_inexact {
+            status |= Status::INEXACT;
         }
         match self
             .constraints
@@ -485,9 +433,9 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
         }
     }
 
-    /// The predicted input of stage `k` (`u_trim + D v_k`, input units, not
-    /// projected) from the last solution in `mem`; `None` when `k` is past
-    /// the horizon or `mem` holds no solution.
+    /// The predicted input of stage `k` (`u_trim + D P(t_k)`, input units,
+    /// not projected onto `G u <= h` again) from the last solution in `mem`;
+    /// `None` when `k` is past the horizon or `mem` holds no solution.
     pub fn predicted_input<W: AdmmMemory<T> + ?Sized>(
         &self,
         mem: &mut W,
@@ -497,22 +445,83 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
         if !*p.warm || k >= self.horizon {
             return None;
         }
-        let v_k = p.v.chunks_exact(NU).nth(k)?;
+        let t_k = p.t.chunks_exact(NU).nth(k)?;
+        let t_k = <&[T; NU]>::try_from(t_k).ok()?;
+        let (z, _, _) = self.project_stage(t_k);
         let mut out = self.u_trim;
-        for ((o, vj), dj) in out.iter_mut().zip(v_k.iter()).zip(self.input_scale.iter()) {
-            *o += *dj * *vj;
+        for ((o, zj), dj) in out.iter_mut().zip(z.iter()).zip(self.input_scale.iter()) {
+            *o += *dj * *zj;
         }
         Some(out)
     }
 
-    /// `D v_0`, or `None` if `v` is shorter than one stage.
-    fn first_deviation(&self, v: &[T]) -> Option<[T; NU]> {
-        let v0 = v.get(..NU)?;
-        let mut du = [T::ZERO; NU];
-        for ((d, vj), dj) in du.iter_mut().zip(v0.iter()).zip(self.input_scale.iter()) {
-            *d = *dj * *vj;
+    /// `P` of one stage: the projection, whether it moved the point, and
+    /// whether the active-set method hit its step limit (a non-finite input
+    /// gives a non-finite output).
+    fn project_stage(&self, v: &[T; NU]) -> ([T; NU], bool, bool) {
+        let mut z = [T::ZERO; NU];
+        if let Some(c) = &self.coupled {
+            let moved = c.project(v, &mut z);
+            return (z, moved, false);
         }
-        Some(du)
+        if !all_finite(v) {
+            return (*v, false, false);
+        }
+        match self
+            .scaled_limits
+            .project(v, &[T::ZERO; NU], &mut z)
+            .outcome
+        {
+            ProjectionOutcome::Inside => (z, false, false),
+            ProjectionOutcome::Projected => (z, true, false),
+            ProjectionOutcome::IterationLimit => (z, true, true),
+            // rounding trouble: the trim (feasible), flagged as inexact
+            ProjectionOutcome::Failed => ([T::ZERO; NU], true, true),
+        }
+    }
+
+    /// `P` of every stage of `v` into `z`; (any moved, any inexact).
+    fn project_stages(&self, v: &[T], z: &mut [T]) -> (bool, bool) {
+        let (mut moved, mut inexact) = (false, false);
+        for (v_k, z_k) in v.chunks_exact(NU).zip(z.chunks_exact_mut(NU)) {
+            let (Ok(v_k), Ok(z_k)) = (<&[T; NU]>::try_from(v_k), <&mut [T; NU]>::try_from(z_k))
+            else {
+                continue;
+            };
+            let (p, m, i) = self.project_stage(v_k);
+            *z_k = p;
+            moved |= m;
+            inexact |= i;
+        }
+        (moved, inexact)
+    }
+
+    /// `D P(t_0)`, whether `P` moved `t_0`, whether it was inexact.
+    fn first_input(&self, t: &[T]) -> ([T; NU], bool, bool) {
+        let Some(Ok(t0)) = t.get(..NU).map(<&[T; NU]>::try_from) else {
+            return ([T::ZERO; NU], false, false);
+        };
+        let (z, moved, inexact) = self.project_stage(t0);
+        let mut du = [T::ZERO; NU];
+        for ((d, zj), dj) in du.iter_mut().zip(z.iter()).zip(self.input_scale.iter()) {
+            *d = *dj * *zj;
+        }
+        (du, moved, inexact)
+    }
+}
+
+/// `out = g x` for `g` row-major with `x.len()` columns (rows past
+/// `out.len()` ignored).
+fn mat_vec<T: Scalar>(g: &[T], x: &[T], out: &mut [T]) {
+    if x.is_empty() {
+        return;
+    }
+    for (o, row) in out.iter_mut().zip(g.chunks_exact(x.len())) {
+        let mut acc = T::ZERO;
+        for (a, b) in row.iter().zip(x.iter()) {
+            acc += *a * *b;
+        }
+        *o = acc;
     }
 }
 

@@ -207,8 +207,10 @@ def main():
     need = run0["stack-need"]
     dims = run0["mpc-dims"]
     nv, nz, nu, nx, iters = (dims[k] for k in ("nv", "nz", "nu", "nx", "iterations"))
-    macs_iter = nv * nv + 2 * nz * nu + nv
-    macs = iters * macs_iter + 2 * nv * nx + nz * nu
+    # Douglas-Rachford: M (2z - t^) per iteration, the two state gains once;
+    # the N stage projections per iteration are not multiply-adds
+    macs_iter = nv * nv
+    macs = iters * macs_iter + 2 * nv * nx
 
     kb = lambda b: f"{b / 1024:.1f} KB"
     print("Flash (bytes)")
@@ -240,7 +242,7 @@ def main():
         kind = "lqr" if name.startswith("lqr") else "mpc"
         ins = instructions(b)
         budget = BUDGETS[kind]
-        work = f"{LQR_FLOPS} FLOPs" if kind == "lqr" else f"{macs:,} MACs ({iters} iterations x {macs_iter:,} + {macs - iters * macs_iter})"
+        work = f"{LQR_FLOPS} FLOPs" if kind == "lqr" else f"{macs:,} MACs ({iters} iterations x {macs_iter:,} + {macs - iters * macs_iter}) + {iters + 1} x {nv // nu} stage projections"
         if kind == "lqr" and name != "lqr-inside":
             work = f"{LQR_FLOPS} FLOPs + projection"
         verdict = "ok" if ins < budget else "OVER BUDGET"

@@ -16,8 +16,9 @@
 //!                                     # the largest |h_i| / max_j |G_ij|
 //! samples = 200                       # sampled initial states for auto
 //! max_iterations = 100                # largest count auto may choose
-//! sigma = 1e-6                        # proximal weight
-//! alpha = 1.6                         # over-relaxation, in (0, 2)
+//! alpha = 1.9                         # relaxation, in (0, 2)
+//! momentum = 0.125                    # on the split variable, in [0, 1)
+//! start = 1.75                        # cold-start blend b0 >= 0
 //! ```
 
 use super::raw::RawMpc;
@@ -55,10 +56,12 @@ pub struct AdmmConfig {
     pub rho: Option<f64>,
     /// `None`: chosen by the generator.
     pub iterations: Option<u32>,
-    /// Proximal weight `sigma >= 0`.
-    pub sigma: f64,
-    /// Over-relaxation in `(0, 2)`.
+    /// Relaxation in `(0, 2)`.
     pub alpha: f64,
+    /// Momentum in `[0, 1)`.
+    pub momentum: f64,
+    /// Cold-start blend `>= 0`.
+    pub start: f64,
     /// Target error of the first input for `auto` (SI input units, infinity
     /// norm).
     pub tolerance: f64,
@@ -263,19 +266,26 @@ pub(super) fn resolve(
             )),
         }
     };
-    let sigma = float(
-        a.and_then(|a| a.sigma.as_ref()),
-        "mpc.admm.sigma",
-        1e-6,
-        &|x| x.is_finite() && x >= 0.0,
-        ">= 0",
-    )?;
     let alpha = float(
         a.and_then(|a| a.alpha.as_ref()),
         "mpc.admm.alpha",
-        1.6,
+        1.9,
         &|x| x > 0.0 && x < 2.0,
         "in (0, 2)",
+    )?;
+    let momentum = float(
+        a.and_then(|a| a.momentum.as_ref()),
+        "mpc.admm.momentum",
+        0.125,
+        &|x| (0.0..1.0).contains(&x),
+        "in [0, 1)",
+    )?;
+    let start = float(
+        a.and_then(|a| a.start.as_ref()),
+        "mpc.admm.start",
+        1.75,
+        &|x| x.is_finite() && x >= 0.0,
+        ">= 0",
     )?;
     let tolerance = float(
         a.and_then(|a| a.tolerance.as_ref()),
@@ -301,8 +311,9 @@ pub(super) fn resolve(
         admm: AdmmConfig {
             rho,
             iterations,
-            sigma,
             alpha,
+            momentum,
+            start,
             tolerance,
             samples,
             max_iterations,

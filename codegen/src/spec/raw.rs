@@ -133,9 +133,11 @@ pub(crate) struct RawAdmm {
     #[serde(default)]
     pub iterations: Option<Spanned<toml::Value>>,
     #[serde(default)]
-    pub sigma: Option<Spanned<f64>>,
-    #[serde(default)]
     pub alpha: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub momentum: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub start: Option<Spanned<f64>>,
     #[serde(default)]
     pub tolerance: Option<Spanned<f64>>,
     #[serde(default)]

@@ -89,7 +89,8 @@ fn run<T: Scalar, W: AdmmMemory<T> + ?Sized, const NX: usize, const NU: usize, c
 
 /// An MPC's QP in the scaled variables `v` (`du = D v`), in f64: minimize
 /// `1/2 v' H v + (F dx)' v` subject to `E G D v_k <= E (h - G u_trim)` at
-/// every stage `k`; the tables use `rho`, `sigma = 1e-6`, `alpha = 1.6`.
+/// every stage `k`; the tables use `rho`, `alpha = 1.6`, no momentum and a
+/// cold start at the unconstrained optimum (`start = 1`).
 #[derive(Clone)]
 struct Qp<const NX: usize, const NU: usize, const NC: usize> {
     horizon: usize,
@@ -131,19 +132,17 @@ impl<const NX: usize, const NU: usize, const NC: usize> Qp<NX, NU, NC> {
         v.chunks(NU).map(input).collect()
     }
 
-    /// The runtime tables, rounded by `conv`: `M = (H + sigma I + rho C'C)^-1`
-    /// by inversion, `-M F` and `-H^-1 F`.
+    /// The runtime tables, rounded by `conv`: `M = rho (H + rho I)^-1` by
+    /// inversion, `-(H + rho I)^-1 F` and `-H^-1 F`.
     fn table<T: Copy + 'static>(
         &self,
         iterations: u32,
         conv: impl Fn(f64) -> T,
     ) -> Mpc<'static, T, NX, NU, NC> {
-        let (nv, (c, _), eye) = (self.nv(), self.stacked(), identity(self.nv()));
-        let ctc = |r: usize, s: usize| c.iter().map(|ci| ci[r] * ci[s]).sum::<f64>();
-        let kkt = mat(nv, nv, |r, s| {
-            self.hess[r][s] + self.rho * ctc(r, s) + 1e-6 * eye[r][s]
-        });
+        let (nv, eye) = (self.nv(), identity(self.nv()));
+        let kkt = mat(nv, nv, |r, s| self.hess[r][s] + self.rho * eye[r][s]);
         let m = gauss(kkt, identity(nv)).expect("regular KKT matrix");
+        let rm = mat(nv, nv, |r, s| self.rho * m[r][s]);
         let h_inv = gauss(self.hess.clone(), identity(nv)).expect("regular Hessian");
         let flat = |a: &Mat| leak(a.iter().flatten().map(|x| conv(*x)).collect());
         Mpc {
@@ -156,16 +155,19 @@ impl<const NX: usize, const NU: usize, const NC: usize> Qp<NX, NU, NC> {
                 h: self.h.map(&conv),
             },
             input_scale: self.scale.map(&conv),
-            stage_rows: self.rows().map(|r| r.map(&conv)),
-            stage_bounds: self.bounds().map(&conv),
-            kkt_inverse: flat(&m),
+            scaled_limits: InputConstraints {
+                g: self.rows().map(|r| r.map(&conv)),
+                h: self.bounds().map(&conv),
+            },
+            coupled: None,
+            kkt_inverse: flat(&rm),
             state_gain: flat(&neg_mul(&m, &self.lin)),
             unconstrained_gain: flat(&neg_mul(&h_inv, &self.lin)),
             settings: AdmmSettings {
                 rho: conv(self.rho),
-                rho_inv: conv(1.0 / self.rho),
-                sigma: conv(1e-6),
                 alpha: conv(1.6),
+                momentum: conv(0.0),
+                start: conv(1.0),
                 iterations,
             },
         }
@@ -300,26 +302,26 @@ fn coupled_qp(seed: u64, horizon: usize) -> Qp<3, 2, 4> {
     }
 }
 
-/// Memory over `Vec`s, as host tools implement it: `v, z, y, w, rhs, vt`.
+/// Memory over `Vec`s, as host tools implement it: `t, t_prev, z, r, vt, w`.
 struct VecMemory<T>([Vec<T>; 6], bool);
 
 impl<T: Scalar> VecMemory<T> {
-    fn new(nv: usize, nz: usize) -> Self {
-        Self([nv, nz, nz, nv, nv, nv].map(|n| vec![T::ZERO; n]), false)
+    fn new(nv: usize) -> Self {
+        Self([nv; 6].map(|n| vec![T::ZERO; n]), false)
     }
 }
 
 impl<T> AdmmMemory<T> for VecMemory<T> {
     fn parts(&mut self) -> AdmmParts<'_, T> {
-        let [v, z, y, w, rhs, vt] = &mut self.0;
+        let [t, t_prev, z, r, vt, w] = &mut self.0;
         let warm = &mut self.1;
         AdmmParts {
-            v,
+            t,
+            t_prev,
             z,
-            y,
-            w,
-            rhs,
+            r,
             vt,
+            w,
             warm,
         }
     }
@@ -336,7 +338,7 @@ fn with_iterations<T: Copy, const NX: usize, const NU: usize, const NC: usize>(
 }
 
 /// Workspace of `coupled32`.
-type Ws4 = AdmmWorkspace<f32, 8, 16>;
+type Ws4 = AdmmWorkspace<f32, 8>;
 
 /// The coupled QP of horizon 4 as f32 tables, 30 iterations.
 fn coupled32() -> &'static Mpc<'static, f32, 3, 2, 4> {
@@ -358,8 +360,9 @@ fn scalar_qp_matches_the_clipped_closed_form() {
         let x = [x_ref[0] + s, x_ref[1] + 0.5, 3.0];
         let want = qp.inputs(&clipped(&qp, lim, &from_fn(|i| x[i] - x_ref[i])))[0][0];
         let (mut u, mut seen) = ([f64::NAN], Vec::new());
-        let mut ws = AdmmWorkspace::<f64, 1, 2>::new();
-        let r = t64.solve_observed(&x, &x_ref, &mut ws, &mut u, |k, du| seen.push((k, du[0])));
+        let mut ws = AdmmWorkspace::<f64, 1>::new();
+        let mut obs = |k: u32, du: &[f64; 1]| seen.push((k, du[0]));
+        let r = t64.solve_observed(&x, &x_ref, &mut ws, &mut u, Some(&mut obs));
         assert_eq!(r, solved(status, 400), "s = {s}");
         assert!((u[0] - want).abs() <= 1e-12, "s = {s}: {u:?} vs {want}");
         // observed after every iteration; the last is the unprojected input
@@ -370,7 +373,7 @@ fn scalar_qp_matches_the_clipped_closed_form() {
             assert_eq!(u, [last], "inside: passed unchanged");
         }
         let (x, x_ref) = (x.map(|v| v as f32), x_ref.map(|v| v as f32));
-        let (r, u) = run(&t32, &x, &x_ref, &mut AdmmWorkspace::<f32, 1, 2>::new());
+        let (r, u) = run(&t32, &x, &x_ref, &mut AdmmWorkspace::<f32, 1>::new());
         assert_eq!(r.status, status);
         let err = (f64::from(u[0]) - want).abs();
         assert!(err <= 1e-5 * (1.0 + want.abs()), "{u:?} vs {want}");
@@ -396,7 +399,7 @@ fn separable_qp_matches_the_clips_at_every_stage() {
         let (v, q) = (clipped(&qp, lim, &dx), qp.q(&dx));
         let want = qp.inputs(&v);
         let active = (0..2).any(|i| (v[i] + q[i] / qp.hess[i][i]).abs() > 1e-9);
-        let mut ws = AdmmWorkspace::<f64, 6, 12>::new();
+        let mut ws = AdmmWorkspace::<f64, 6>::new();
         let (r, u) = run(&t, &x, &x_ref, &mut ws);
         let tol = 1e-9 * (1.0 + size);
         assert!(max_err(&u, &want[0]) <= tol, "{u:?} vs {:?}", want[0]);
@@ -427,7 +430,7 @@ fn coupled_qp_matches_the_enumerated_kkt_point() {
         let size = [0.2, 2.0, 8.0][n % 3];
         let x: [f64; 3] = from_fn(|_| rng.range(-size, size));
         let want = qp.inputs(&qp.enumerate(&x));
-        let mut ws = AdmmWorkspace::<f64, 4, 8>::new();
+        let mut ws = AdmmWorkspace::<f64, 4>::new();
         for _call in 0..2 {
             let (r, u) = run(&t, &x, &[0.0; 3], &mut ws);
             let p1 = t.predicted_input(&mut ws, 1).expect("warm");
@@ -459,7 +462,7 @@ fn far_limits_give_the_unconstrained_optimum_at_once() {
             let dx: [f64; 3] = from_fn(|i| x[i] - x_ref[i]);
             let gain = t64.unconstrained_gain.chunks(3);
             let v: Vec<f64> = gain.map(|g| dot(g, &dx)).collect();
-            let mut ws = AdmmWorkspace::<f64, 8, 16>::new();
+            let mut ws = AdmmWorkspace::<f64, 8>::new();
             let (r, u) = run(&t64, &x, &x_ref, &mut ws);
             assert_eq!(r, solved(Status::EMPTY, iterations), "LIMITED is not set");
             assert!(max_err(&u, &qp.inputs(&v)[0]) <= 1e-12, "{u:?}");
@@ -537,7 +540,13 @@ fn huge_finite_states_stay_inside_the_limits() {
             assert!(!r.status.contains(Status::INVALID_TABLE));
             fell_back += 1;
         } else {
-            assert_eq!(r, solved(Status::LIMITED, 30), "x {x:?}");
+            // LIMITED; INEXACT when a stage projection of a huge point hit
+            // its step limit
+            assert!(r.status.contains(Status::LIMITED), "x {x:?}: {r:?}");
+            assert!(!r
+                .status
+                .intersects(Status::INVALID_TABLE | Status::NON_FINITE_STATE));
+            assert_eq!(r.iterations, 30);
             solved_n += 1;
         }
     }
@@ -579,11 +588,11 @@ fn inconsistent_tables_and_memory_are_invalid() {
     assert_eq!((bad_layout[1].dims(), bad_layout[3].dims()), (None, None));
     assert_eq!(good.dims(), Some((8, 16)));
     assert!(good.layout_ok());
-    // memory of the wrong size (NV, NZ, a scratch vector)
-    check(&good, &mut AdmmWorkspace::<f32, 6, 16>::new(), good.u_trim);
-    check(&good, &mut AdmmWorkspace::<f32, 8, 12>::new(), good.u_trim);
-    let mut short = VecMemory::new(8, 16);
-    short.0[4].pop(); // rhs
+    // memory of the wrong size (NV, a scratch vector)
+    check(&good, &mut AdmmWorkspace::<f32, 6>::new(), good.u_trim);
+    check(&good, &mut AdmmWorkspace::<f32, 9>::new(), good.u_trim);
+    let mut short = VecMemory::new(8);
+    short.0[3].pop(); // r
     check(&good, &mut short, good.u_trim);
     // a trim outside the limits: zeros, feasible or not (h_2 = -1 excludes 0)
     let mut outside = with(&|t| t.u_trim = [3.0, 0.0]);
@@ -595,7 +604,7 @@ fn inconsistent_tables_and_memory_are_invalid() {
 
 /// Case 7a. Reference: in `separable_qp(true)` every stage has the same
 /// solution (`clipped`), so the shifted plan is the solution and one warm
-/// iteration keeps it; one cold iteration does not reach it.
+/// iteration keeps it.
 #[test]
 fn a_warm_start_from_a_stationary_plan_is_kept() {
     let (qp, lim) = separable_qp(true);
@@ -603,28 +612,30 @@ fn a_warm_start_from_a_stationary_plan_is_kept() {
     let t1 = with_iterations(&t, 1);
     let x = [9.0, -14.0, 20.0];
     let want = qp.inputs(&clipped(&qp, lim, &x))[0];
-    let mut ws = AdmmWorkspace::<f64, 6, 12>::new();
+    let mut ws = AdmmWorkspace::<f64, 6>::new();
     let (r, u1) = run(&t, &x, &[0.0; 3], &mut ws);
     assert_eq!(r.status, Status::LIMITED, "a first-stage limit binds");
     assert!(max_err(&u1, &want) <= 1e-9, "{u1:?} vs {want:?}");
     let (r, u2) = run(&t1, &x, &[0.0; 3], &mut ws);
     assert_eq!(r, solved(Status::LIMITED, 1));
     assert!(max_err(&u2, &u1) <= 1e-9, "warm: {u2:?} vs {u1:?}");
-    let (_, cold) = run(&t1, &x, &[0.0; 3], &mut AdmmWorkspace::<f64, 6, 12>::new());
-    assert!(max_err(&cold, &want) > 1e-3, "cold: {cold:?} vs {want:?}");
+    // cold, the start P(v_u) already solves this separable QP (diagonal H:
+    // the solution is the clip of the unconstrained optimum)
+    let (_, cold) = run(&t1, &x, &[0.0; 3], &mut AdmmWorkspace::<f64, 6>::new());
+    assert!(max_err(&cold, &want) <= 1e-9, "cold: {cold:?} vs {want:?}");
 }
 
 /// Case 7c. Reference: the documented semantics. With 0 iterations a call is
 /// well-defined: the projection of the start, i.e. of the shifted plan when
 /// warm (new stage `k` = old stage `k + 1`, the last stage kept) or of the
-/// unconstrained optimum when cold; `LIMITED` when a (shifted) first-stage
-/// multiplier is positive or the projection moved the input.
+/// unconstrained optimum when cold; `LIMITED` when the stage projection
+/// moved the (shifted) first stage or the final projection moved the input.
 #[test]
 fn zero_iterations_project_the_start() {
     let t = coupled32();
     let t0 = with_iterations(t, 0);
     let mut rng = Rng(15);
-    let mut mem = VecMemory::new(8, 16);
+    let mut mem = VecMemory::new(8);
     let (mut limited, mut moved) = (0, 0);
     for n in 0..60 {
         let mut x = || -> [f32; 3] { from_fn(|_| rng.range(-4.0, 4.0) as f32) };
@@ -650,18 +661,27 @@ fn zero_iterations_project_the_start() {
         } else {
             let g = &t.unconstrained_gain;
             let v: [f32; 2] = from_fn(|i| (0..3).fold(0.0, |a, j| a + g[3 * i + j] * x2[j]));
-            assert_eq!(new[0], from_fn(|j| t.u_trim[j] + t.input_scale[j] * v[j]));
-            assert!(mem.0[2].iter().all(|y| *y == 0.0), "cold: no multipliers");
+            let mut pv = [0.0f32; 2];
+            t.scaled_limits.project(&v, &[0.0; 2], &mut pv);
+            assert_eq!(new[0], from_fn(|j| t.u_trim[j] + t.input_scale[j] * pv[j]));
+            assert_eq!(mem.0[0][..2], v, "cold: t = the unconstrained optimum");
         }
         let mut p = [0.0f32; 2];
         let projected = t.constraints.project(&new[0], &t.u_trim, &mut p).iterations > 0;
         assert_eq!(u, p, "the projection of the start");
-        let y_pos = mem.0[2][..4].iter().any(|y| *y > 0.0);
+        let t0 = [mem.0[0][0], mem.0[0][1]];
+        let mut pt = [0.0f32; 2];
+        let y_pos = t.scaled_limits.project(&t0, &[0.0; 2], &mut pt).iterations > 0;
         assert_eq!(r.status.contains(Status::LIMITED), y_pos || projected);
         limited += usize::from(y_pos);
         moved += usize::from(projected);
     }
-    assert!(limited > 3 && moved > 3, "limited {limited}, moved {moved}");
+    // the stage projection already puts the input inside: the final one
+    // only ever corrects rounding
+    assert!(
+        limited > 3 && limited < 60,
+        "limited {limited}, moved {moved}"
+    );
 }
 
 /// Any f32: realistic, huge, or not finite.
@@ -690,7 +710,7 @@ proptest! {
         iterations in 0u32..50,
     ) {
         let t = with_iterations(coupled32(), iterations);
-        let (mut a, mut b) = (Ws4::new(), VecMemory::new(8, 16));
+        let (mut a, mut b) = (Ws4::new(), VecMemory::new(8));
         for x in [x, x2] {
             let (r, u) = run(&t, &x, &x_ref, &mut a);
             let (rb, ub) = run(&t, &x, &x_ref, &mut b as &mut dyn AdmmMemory<f32>);
@@ -712,10 +732,9 @@ proptest! {
     }
 }
 
-/// Regression: a row inactive at the solution kept a positive rounding
-/// residue as its multiplier (`y + rho (zr - (zr + y / rho))` need not be 0),
-/// so `LIMITED` was reported although no limit binds; the update is now
-/// `rho (trial - z+)`, exactly 0 for an inactive row.
+/// A first stage strictly inside the limits at the solution is not reported
+/// as `LIMITED` (regression of the former row splitting, whose multiplier
+/// kept a rounding residue): at the fixed point `t_0 = z_0`, inside.
 #[test]
 fn an_inactive_first_stage_is_not_limited() {
     let mut qp = coupled_qp(5, 2);
@@ -723,9 +742,8 @@ fn an_inactive_first_stage_is_not_limited() {
     let x = [1.448873746846342, -1.0284633582554252, 0.006604302614751312];
     let ((c, b), v) = (qp.stacked(), qp.enumerate(&x));
     assert!((0..4).all(|i| dot(&c[i], &v) < b[i] - 1e-3), "no row binds");
-    let mut mem = VecMemory::new(4, 8);
+    let mut mem = VecMemory::new(4);
     let (r, _) = run(&qp.table(20_000, |x| x), &x, &[0.0; 3], &mut mem);
-    assert_eq!(mem.0[2][..4], [0.0; 4]); // y; was [0, 0, 0, 8.7e-19]
     assert_eq!(r.status, Status::EMPTY); // was LIMITED
 }
 
@@ -740,21 +758,21 @@ fn tables_without_rows_are_invalid_not_a_panic() {
         u_trim: [0.0],
         constraints: InputConstraints { g: [], h: [] },
         input_scale: [1.0],
-        stage_rows: [],
-        stage_bounds: [],
+        scaled_limits: InputConstraints { g: [], h: [] },
+        coupled: None,
         kkt_inverse: &[1.0],
         state_gain: &[-1.0],
         unconstrained_gain: &[-1.0],
         settings: AdmmSettings {
             rho: 1.0,
-            rho_inv: 1.0,
-            sigma: 0.0,
             alpha: 1.0,
+            momentum: 0.0,
+            start: 1.0,
             iterations: 3,
         },
     };
     assert!(!m.layout_ok());
-    let mut ws = AdmmWorkspace::<f64, 1, 0>::new();
+    let mut ws = AdmmWorkspace::<f64, 1>::new();
     let mut u = [9.0];
     let r = m.solve(&[2.0], &[0.0], &mut ws, &mut u);
     assert_eq!(r.status, Status::INVALID_TABLE);

@@ -6,11 +6,12 @@ use super::MpcError;
 use crate::dense;
 use faer::Mat;
 use gainsched_runtime::{
-    AdmmMemory, AdmmParts, AdmmSettings, InputConstraints, Mpc, MpcSolve, Scalar, Status,
+    AdmmMemory, AdmmParts, AdmmSettings, CoupledBox, InputConstraints, Mpc, MpcSolve, Piece,
+    Scalar, Status,
 };
 
-/// The scaled problem and the precomputed ADMM matrices (`f64`; rounded to
-/// the table precision when emitted or run).
+/// The scaled problem and the precomputed splitting matrices (`f64`;
+/// rounded to the table precision when emitted or run).
 #[derive(Debug, Clone)]
 pub struct AdmmTables {
     /// `D` per input: `du = D v`, chosen so that the scaled Hessian has a
@@ -21,20 +22,40 @@ pub struct AdmmTables {
     pub stage_rows: Mat<f64>,
     /// `E (h - G u_trim)`, `nc`.
     pub stage_bounds: Vec<f64>,
-    /// `M = (H~ + sigma I + rho C~'C~)^-1`, `N nu x N nu`, symmetric.
+    /// The same stage set in closed form, when it has that structure.
+    pub coupled: Option<Coupled>,
+    /// `M = rho (H~ + rho I)^-1`, `N nu x N nu`, symmetric.
     pub kkt_inverse: Mat<f64>,
-    /// `-M F~`, `N nu x nx`.
+    /// `-(H~ + rho I)^-1 F~`, `N nu x nx`.
     pub state_gain: Mat<f64>,
     /// `-H~^-1 F~`, `N nu x nx`: the unconstrained optimum (cold start).
     pub unconstrained_gain: Mat<f64>,
     /// `rho`.
     pub rho: f64,
-    /// `sigma`.
-    pub sigma: f64,
     /// `alpha`.
     pub alpha: f64,
+    /// `beta`.
+    pub momentum: f64,
+    /// `b0`.
+    pub start: f64,
     /// Iterations per solve.
     pub iterations: u32,
+}
+
+/// The stage set as lower bounds plus one coupled row (the runtime's
+/// `CoupledBox`, in `f64`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Coupled {
+    /// Reflected inputs.
+    pub reflected: Vec<bool>,
+    /// Their centres.
+    pub centre: Vec<f64>,
+    /// Lower bounds of the linear inputs (0 for the reflected ones).
+    pub lower: Vec<f64>,
+    /// Row weights `a_j >= 0`.
+    pub weight: Vec<f64>,
+    /// `(mask, k_F, w_F)` per piece, masks increasing.
+    pub pieces: Vec<(u32, f64, f64)>,
 }
 
 /// The diagonal scalings `(D, E)` of a QP (see [`AdmmTables`]).
@@ -63,17 +84,251 @@ pub fn scaling(qp: &CondensedQp) -> (Vec<f64>, Vec<f64>) {
     (d, e)
 }
 
-/// Builds the tables for `rho`, `sigma`, `alpha` and `iterations`.
+/// Recognizes `{v : rows v <= bounds}` as lower bounds plus one coupled row
+/// `sum_j a_j phi_j(v_j) <= c` (see `gainsched_runtime::CoupledBox`): single
+/// rows `-v_j <= -l_j` give lower bounds, the other rows must be the `2^r`
+/// sign patterns of the reflected inputs over a common `|coefficient|`
+/// pattern (positive on the linear inputs), upper bounds must be implied.
+/// The result is then checked against the exact active-set projection on
+/// sampled points; `None` when anything does not fit.
+pub fn recognize_coupled(rows: &Mat<f64>, bounds: &[f64]) -> Option<Coupled> {
+    let (nc, nu) = (rows.nrows(), rows.ncols());
+    if nu == 0 || nu > 8 {
+        return None;
+    }
+    let support = |i: usize| (0..nu).filter(|&j| rows[(i, j)] != 0.0).collect::<Vec<_>>();
+    let mut lower = vec![f64::NEG_INFINITY; nu];
+    let mut upper = vec![f64::INFINITY; nu];
+    let mut multi = Vec::new();
+    for i in 0..nc {
+        match support(i).as_slice() {
+            [] => {
+                if bounds[i] < 0.0 {
+                    return None;
+                }
+            }
+            [j] => {
+                let (g, j) = (rows[(i, *j)], *j);
+                if g < 0.0 {
+                    lower[j] = lower[j].max(bounds[i] / g);
+                } else {
+                    upper[j] = upper[j].min(bounds[i] / g);
+                }
+            }
+            _ => multi.push(i),
+        }
+    }
+    let first = *multi.first()?;
+    let norm = |i: usize| (0..nu).map(|j| rows[(i, j)].powi(2)).sum::<f64>().sqrt();
+    let weight: Vec<f64> = (0..nu)
+        .map(|j| rows[(first, j)].abs() / norm(first))
+        .collect();
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + a.abs().max(b.abs()));
+    let reflected: Vec<bool> = (0..nu)
+        .map(|j| multi.iter().any(|&i| rows[(i, j)] * rows[(first, j)] < 0.0))
+        .collect();
+    let r: Vec<usize> = (0..nu).filter(|&j| reflected[j]).collect();
+    if multi.len() != 1 << r.len() {
+        return None;
+    }
+    let mut seen = vec![false; multi.len()];
+    let mut nb = Vec::new(); // bounds of the normalized rows, with their signs
+    for &i in &multi {
+        let n = norm(i);
+        let mut pattern = 0usize;
+        for j in 0..nu {
+            let g = rows[(i, j)] / n;
+            if !close(g.abs(), weight[j]) {
+                return None;
+            }
+            if !reflected[j] && g < 0.0 {
+                return None; // a linear input must enter with a positive sign
+            }
+        }
+        for (bit, &j) in r.iter().enumerate() {
+            if rows[(i, j)] < 0.0 {
+                pattern |= 1 << bit;
+            }
+        }
+        if std::mem::replace(&mut seen[pattern], true) {
+            return None;
+        }
+        nb.push((pattern, bounds[i] / n));
+    }
+    // b_i = c + sum_{j in R} s_ij a_j m_j (sign patterns are orthogonal)
+    let count = multi.len() as f64;
+    let c = nb.iter().map(|(_, b)| b).sum::<f64>() / count;
+    let sign = |pattern: usize, bit: usize| if pattern >> bit & 1 == 1 { -1.0 } else { 1.0 };
+    let mut centre = vec![0.0; nu];
+    for (bit, &j) in r.iter().enumerate() {
+        centre[j] = nb.iter().map(|(p, b)| sign(*p, bit) * b).sum::<f64>() / (count * weight[j]);
+    }
+    for (p, b) in &nb {
+        let model: f64 = c + r
+            .iter()
+            .enumerate()
+            .map(|(bit, &j)| sign(*p, bit) * weight[j] * centre[j])
+            .sum::<f64>();
+        if !close(model, *b) {
+            return None;
+        }
+    }
+    // linear inputs in the row need finite lower bounds
+    let mut low = vec![0.0; nu];
+    for j in 0..nu {
+        if !reflected[j] {
+            if !lower[j].is_finite() {
+                return None;
+            }
+            low[j] = lower[j];
+        }
+    }
+    let slack = c - (0..nu).map(|j| weight[j] * low[j]).sum::<f64>();
+    if slack.is_nan() || slack < 0.0 {
+        return None;
+    }
+    // the other bounds must be implied by the coupled row
+    for j in 0..nu {
+        let reach = if weight[j] > 0.0 {
+            slack / weight[j]
+        } else {
+            f64::INFINITY
+        };
+        let (lo, hi) = if reflected[j] {
+            (centre[j] - reach, centre[j] + reach)
+        } else {
+            (low[j], low[j] + reach)
+        };
+        let tol = 1e-9 * (1.0 + lo.abs().max(hi.abs()));
+        if hi > upper[j] + tol || (reflected[j] && lo < lower[j] - tol) {
+            return None;
+        }
+    }
+    let pieces = (1u32..1 << nu)
+        .filter_map(|mask| {
+            let inside = |j: usize| mask >> j & 1 == 1;
+            let w2: f64 = (0..nu)
+                .filter(|&j| inside(j))
+                .map(|j| weight[j].powi(2))
+                .sum();
+            (w2 > 0.0).then(|| {
+                let k: f64 = (0..nu)
+                    .filter(|&j| !inside(j))
+                    .map(|j| weight[j] * low[j])
+                    .sum::<f64>()
+                    - c;
+                (mask, k, 1.0 / w2)
+            })
+        })
+        .collect();
+    let coupled = Coupled {
+        reflected,
+        centre,
+        lower: low,
+        weight,
+        pieces,
+    };
+    check_coupled(&coupled, rows, bounds).then_some(coupled)
+}
+
+/// The closed form against the exact active-set projection at sampled
+/// points of many scales (`f64`).
+fn check_coupled(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> bool {
+    macro_rules! with_dims {
+        ($($nu:literal),*) => {
+            match c.weight.len() {
+                $($nu => check_dims::<$nu>(c, rows, bounds),)*
+                _ => false,
+            }
+        };
+    }
+    with_dims!(1, 2, 3, 4, 5, 6, 7, 8)
+}
+
+fn check_dims<const NU: usize>(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> bool {
+    use gainsched_runtime::{CoupledBox, Piece, ProjectionOutcome};
+    let pieces: Vec<Piece<f64>> = c
+        .pieces
+        .iter()
+        .map(|&(mask, constant, inv_weight)| Piece {
+            mask,
+            constant,
+            inv_weight,
+        })
+        .collect();
+    let fast = CoupledBox::<f64, NU> {
+        reflected: core::array::from_fn(|j| c.reflected[j]),
+        centre: core::array::from_fn(|j| c.centre[j]),
+        lower: core::array::from_fn(|j| c.lower[j]),
+        weight: core::array::from_fn(|j| c.weight[j]),
+        pieces: &pieces,
+    };
+    let mut rng = super::tune::SplitMix::new(0x636f_7570_6c65_6421);
+    let scale = bounds.iter().fold(1.0f64, |m, b| m.max(b.abs()));
+    for n in 0..4000 {
+        let size = scale * [0.1, 1.0, 3.0, 30.0, 1e3][n % 5];
+        let v: [f64; NU] = core::array::from_fn(|_| size * rng.symmetric());
+        let (mut a, mut b) = ([0.0; NU], [0.0; NU]);
+        fast.project(&v, &mut a);
+        let ok = (0..rows.nrows()).all(|i| {
+            let g: f64 = (0..NU).map(|j| rows[(i, j)] * a[j]).sum();
+            g <= bounds[i] + 1e-9 * (1.0 + size)
+        });
+        let exact = project_rows::<NU>(rows, bounds, &v, &mut b);
+        if !ok || exact == ProjectionOutcome::Failed {
+            return false;
+        }
+        let err = (0..NU).fold(0.0f64, |m, j| m.max((a[j] - b[j]).abs()));
+        if err > 1e-8 * (1.0 + size) {
+            return false;
+        }
+    }
+    true
+}
+
+/// The exact projection onto `{v : rows v <= bounds}` by the runtime's
+/// active-set method (any row count up to 16).
+fn project_rows<const NU: usize>(
+    rows: &Mat<f64>,
+    bounds: &[f64],
+    v: &[f64; NU],
+    out: &mut [f64; NU],
+) -> gainsched_runtime::ProjectionOutcome {
+    macro_rules! arms {
+        ($($nc:literal),*) => {
+            match rows.nrows() {
+                $($nc => gainsched_runtime::InputConstraints::<f64, NU, $nc> {
+                    g: core::array::from_fn(|i| core::array::from_fn(|j| rows[(i, j)])),
+                    h: core::array::from_fn(|i| bounds[i]),
+                }
+                .project(v, &[0.0; NU], out)
+                .outcome,)*
+                _ => gainsched_runtime::ProjectionOutcome::Failed,
+            }
+        };
+    }
+    arms!(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16)
+}
+
+/// Builds the tables for `rho`, `alpha`, `momentum`, `start` and
+/// `iterations`.
 pub fn tables(
     qp: &CondensedQp,
     rho: f64,
-    sigma: f64,
-    alpha: f64,
+    (alpha, momentum, start): (f64, f64, f64),
     iterations: u32,
 ) -> Result<AdmmTables, MpcError> {
-    if !(rho.is_finite() && rho > 0.0 && sigma >= 0.0 && alpha > 0.0 && alpha < 2.0) {
+    let ok = rho.is_finite()
+        && rho > 0.0
+        && alpha > 0.0
+        && alpha < 2.0
+        && (0.0..1.0).contains(&momentum)
+        && start.is_finite()
+        && start >= 0.0;
+    if !ok {
         return Err(MpcError::Settings(format!(
-            "rho = {rho}, sigma = {sigma}, alpha = {alpha}: need rho > 0, sigma >= 0, 0 < alpha < 2"
+            "rho = {rho}, alpha = {alpha}, momentum = {momentum}, start = {start}: need rho > 0, \
+             0 < alpha < 2, 0 <= momentum < 1, start >= 0"
         )));
     }
     let (d, e) = scaling(qp);
@@ -81,26 +336,15 @@ pub fn tables(
     let dv = |i: usize| d[i % nu];
     let stage_rows = Mat::from_fn(nc, nu, |i, j| e[i] * qp.stage_g[(i, j)] * d[j]);
     let stage_bounds: Vec<f64> = (0..nc).map(|i| e[i] * qp.stage_upper[i]).collect();
-    // C~'C~ per stage: nu x nu, the same on every diagonal block.
-    let ctc = dense::mul_tn(stage_rows.as_ref(), stage_rows.as_ref());
-    let kkt = Mat::from_fn(nv, nv, |r, c| {
-        let mut v = dv(r) * qp.h[(r, c)] * dv(c);
-        if r / nu == c / nu {
-            v += rho * ctc[(r % nu, c % nu)];
-        }
-        if r == c {
-            v += sigma;
-        }
-        v
-    });
-    let lu = dense::Lu::new(kkt.as_ref()).map_err(|_| MpcError::NotPositiveDefinite)?;
-    let kkt_inverse = dense::symmetrize(lu.inverse().as_ref());
-    let f_scaled = Mat::from_fn(nv, qp.nx, |r, c| dv(r) * qp.f[(r, c)]);
-    let state_gain = dense::scale(
-        dense::mul(kkt_inverse.as_ref(), f_scaled.as_ref()).as_ref(),
-        -1.0,
-    );
     let h_scaled = Mat::from_fn(nv, nv, |r, c| dv(r) * qp.h[(r, c)] * dv(c));
+    let shifted = Mat::from_fn(nv, nv, |r, c| {
+        h_scaled[(r, c)] + if r == c { rho } else { 0.0 }
+    });
+    let lu = dense::Lu::new(shifted.as_ref()).map_err(|_| MpcError::NotPositiveDefinite)?;
+    let inv = dense::symmetrize(lu.inverse().as_ref());
+    let kkt_inverse = dense::scale(inv.as_ref(), rho);
+    let f_scaled = Mat::from_fn(nv, qp.nx, |r, c| dv(r) * qp.f[(r, c)]);
+    let state_gain = dense::scale(dense::mul(inv.as_ref(), f_scaled.as_ref()).as_ref(), -1.0);
     let hlu = dense::Lu::new(h_scaled.as_ref()).map_err(|_| MpcError::NotPositiveDefinite)?;
     let unconstrained_gain = dense::scale(hlu.solve(f_scaled.as_ref()).as_ref(), -1.0);
     if !(dense::all_finite(kkt_inverse.as_ref())
@@ -111,16 +355,19 @@ pub fn tables(
             matrix: "ADMM tables",
         });
     }
+    let coupled = recognize_coupled(&stage_rows, &stage_bounds);
     Ok(AdmmTables {
         input_scale: d,
         stage_rows,
         stage_bounds,
+        coupled,
         kkt_inverse,
         state_gain,
         unconstrained_gain,
         rho,
-        sigma,
         alpha,
+        momentum,
+        start,
         iterations,
     })
 }
@@ -150,14 +397,24 @@ pub struct OwnedMpc<T, const NX: usize, const NU: usize, const NC: usize> {
     u_trim: [T; NU],
     constraints: InputConstraints<T, NU, NC>,
     input_scale: [T; NU],
-    stage_rows: [[T; NU]; NC],
-    stage_bounds: [T; NC],
+    scaled_limits: InputConstraints<T, NU, NC>,
+    coupled: Option<CoupledParts<T, NU>>,
     kkt_inverse: Vec<T>,
     state_gain: Vec<T>,
     unconstrained_gain: Vec<T>,
     settings: AdmmSettings<T>,
     horizon: usize,
     nx: usize,
+}
+
+/// A [`Coupled`] in the table precision, owning its pieces.
+#[derive(Debug, Clone)]
+struct CoupledParts<T, const NU: usize> {
+    reflected: [bool; NU],
+    centre: [T; NU],
+    lower: [T; NU],
+    weight: [T; NU],
+    pieces: Vec<Piece<T>>,
 }
 
 /// The limits `G u <= h` of a QP's stage, absolute: `h = b + G u_trim` is
@@ -210,8 +467,25 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
                 h: core::array::from_fn(|i| c(limits.h[i])),
             },
             input_scale: arr(&|j| t.input_scale[j]),
-            stage_rows: core::array::from_fn(|i| core::array::from_fn(|j| c(t.stage_rows[(i, j)]))),
-            stage_bounds: core::array::from_fn(|i| c(t.stage_bounds[i])),
+            scaled_limits: InputConstraints {
+                g: core::array::from_fn(|i| core::array::from_fn(|j| c(t.stage_rows[(i, j)]))),
+                h: core::array::from_fn(|i| c(t.stage_bounds[i])),
+            },
+            coupled: t.coupled.as_ref().map(|k| CoupledParts {
+                reflected: core::array::from_fn(|j| k.reflected[j]),
+                centre: arr(&|j| k.centre[j]),
+                lower: arr(&|j| k.lower[j]),
+                weight: arr(&|j| k.weight[j]),
+                pieces: k
+                    .pieces
+                    .iter()
+                    .map(|&(mask, constant, inv_weight)| Piece {
+                        mask,
+                        constant: c(constant),
+                        inv_weight: c(inv_weight),
+                    })
+                    .collect(),
+            }),
             kkt_inverse: (0..nv * nv)
                 .map(|k| c(t.kkt_inverse[(k / nv, k % nv)]))
                 .collect(),
@@ -219,9 +493,9 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
             unconstrained_gain: padded(&t.unconstrained_gain),
             settings: AdmmSettings {
                 rho: c(t.rho),
-                rho_inv: c(1.0 / t.rho),
-                sigma: c(t.sigma),
                 alpha: c(t.alpha),
+                momentum: c(t.momentum),
+                start: c(t.start),
                 iterations: t.iterations,
             },
             horizon: qp.horizon,
@@ -238,8 +512,14 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
             u_trim: self.u_trim,
             constraints: self.constraints,
             input_scale: self.input_scale,
-            stage_rows: self.stage_rows,
-            stage_bounds: self.stage_bounds,
+            scaled_limits: self.scaled_limits,
+            coupled: self.coupled.as_ref().map(|k| CoupledBox {
+                reflected: k.reflected,
+                centre: k.centre,
+                lower: k.lower,
+                weight: k.weight,
+                pieces: &k.pieces,
+            }),
             kkt_inverse: &self.kkt_inverse,
             state_gain: &self.state_gain,
             unconstrained_gain: &self.unconstrained_gain,
@@ -267,25 +547,26 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
 /// ADMM memory on the heap, for any horizon (host tools).
 #[derive(Debug, Clone, Default)]
 pub struct VecMemory<T> {
-    v: Vec<T>,
+    t: Vec<T>,
+    t_prev: Vec<T>,
     z: Vec<T>,
-    y: Vec<T>,
-    w: Vec<T>,
-    rhs: Vec<T>,
+    r: Vec<T>,
     vt: Vec<T>,
+    w: Vec<T>,
     warm: bool,
 }
 
 impl<T: Scalar> VecMemory<T> {
-    /// Cold memory for `nv` variables and `nz` rows.
-    pub fn new(nv: usize, nz: usize) -> Self {
+    /// Cold memory for `nv` variables.
+    pub fn new(nv: usize) -> Self {
+        let zeros = || vec![T::ZERO; nv];
         Self {
-            v: vec![T::ZERO; nv],
-            z: vec![T::ZERO; nz],
-            y: vec![T::ZERO; nz],
-            w: vec![T::ZERO; nv],
-            rhs: vec![T::ZERO; nv],
-            vt: vec![T::ZERO; nv],
+            t: zeros(),
+            t_prev: zeros(),
+            z: zeros(),
+            r: zeros(),
+            vt: zeros(),
+            w: zeros(),
             warm: false,
         }
     }
@@ -299,12 +580,12 @@ impl<T: Scalar> VecMemory<T> {
 impl<T> AdmmMemory<T> for VecMemory<T> {
     fn parts(&mut self) -> AdmmParts<'_, T> {
         AdmmParts {
-            v: &mut self.v,
+            t: &mut self.t,
+            t_prev: &mut self.t_prev,
             z: &mut self.z,
-            y: &mut self.y,
-            w: &mut self.w,
-            rhs: &mut self.rhs,
+            r: &mut self.r,
             vt: &mut self.vt,
+            w: &mut self.w,
             warm: &mut self.warm,
         }
     }
@@ -364,13 +645,13 @@ impl HostMemory {
 /// A table precision the host runner supports.
 pub trait MemoryOf: FromF64 {
     /// Cold memory of this precision.
-    fn cold(nv: usize, nz: usize) -> HostMemory;
+    fn cold(nv: usize) -> HostMemory;
     /// The memory of this precision inside `m`, if it is one.
     fn of(m: &mut HostMemory) -> Option<&mut VecMemory<Self>>;
 }
 impl MemoryOf for f32 {
-    fn cold(nv: usize, nz: usize) -> HostMemory {
-        HostMemory::F32(VecMemory::new(nv, nz))
+    fn cold(nv: usize) -> HostMemory {
+        HostMemory::F32(VecMemory::new(nv))
     }
     fn of(m: &mut HostMemory) -> Option<&mut VecMemory<f32>> {
         match m {
@@ -380,8 +661,8 @@ impl MemoryOf for f32 {
     }
 }
 impl MemoryOf for f64 {
-    fn cold(nv: usize, nz: usize) -> HostMemory {
-        HostMemory::F64(VecMemory::new(nv, nz))
+    fn cold(nv: usize) -> HostMemory {
+        HostMemory::F64(VecMemory::new(nv))
     }
     fn of(m: &mut HostMemory) -> Option<&mut VecMemory<f64>> {
         match m {
@@ -423,11 +704,14 @@ impl<T: MemoryOf, const NX: usize, const NU: usize, const NC: usize> AdmmRunner
         };
         let solve = match observe.as_mut() {
             None => mpc.solve(&xs, &rs, m, &mut u),
-            Some(f) => mpc.solve_observed(&xs, &rs, m, &mut u, |k, du0| {
-                let p = self.project(du0);
-                let p64: [f64; NU] = core::array::from_fn(|j| p[j].to_f64());
-                f(k, &p64)
-            }),
+            Some(f) => {
+                let mut obs = |k: u32, du0: &[T; NU]| {
+                    let p = self.project(du0);
+                    let p64: [f64; NU] = core::array::from_fn(|j| p[j].to_f64());
+                    f(k, &p64)
+                };
+                mpc.solve_observed(&xs, &rs, m, &mut u, Some(&mut obs))
+            }
         };
         let sequence = (0..self.horizon)
             .filter_map(|k| mpc.predicted_input(m, k))
@@ -441,7 +725,7 @@ impl<T: MemoryOf, const NX: usize, const NU: usize, const NC: usize> AdmmRunner
     }
 
     fn memory(&self) -> HostMemory {
-        T::cold(self.horizon * NU, self.horizon * NC)
+        T::cold(self.horizon * NU)
     }
 }
 

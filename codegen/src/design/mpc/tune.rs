@@ -10,11 +10,14 @@ use crate::spec::{AdmmConfig, Precision};
 use faer::Mat;
 use rayon::prelude::*;
 
-/// `rho` candidates for `auto`: three per decade from `1e-3` to `1e3`
-/// (written out, so that no power function's rounding enters the choice).
-pub const RHO_GRID: [f64; 19] = [
-    1e-3, 2.15e-3, 4.64e-3, 1e-2, 2.15e-2, 4.64e-2, 1e-1, 2.15e-1, 4.64e-1, 1.0, 2.15, 4.64, 10.0,
-    21.5, 46.4, 100.0, 215.0, 464.0, 1000.0,
+/// `rho` candidates for `auto`: six per decade from `1e-3` to `1e3`
+/// (`10^(k/6)` to three digits, written out, so that no power function's
+/// rounding enters the choice).
+pub const RHO_GRID: [f64; 37] = [
+    1e-3, 1.47e-3, 2.15e-3, 3.16e-3, 4.64e-3, 6.81e-3, 1e-2, 1.47e-2, 2.15e-2, 3.16e-2, 4.64e-2,
+    6.81e-2, 1e-1, 1.47e-1, 2.15e-1, 3.16e-1, 4.64e-1, 6.81e-1, 1e0, 1.47e0, 2.15e0, 3.16e0,
+    4.64e0, 6.81e0, 1e1, 1.47e1, 2.15e1, 3.16e1, 4.64e1, 6.81e1, 1e2, 1.47e2, 2.15e2, 3.16e2,
+    4.64e2, 6.81e2, 1e3,
 ];
 
 /// Seed of the tuning samples (ASCII "gainschd").
@@ -245,7 +248,7 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
     let evals: Vec<(f64, Vec<Vec<f64>>)> = rhos
         .par_iter()
         .map(|&rho| {
-            let t = tables(inp.qp, rho, cfg.sigma, cfg.alpha, kmax)?;
+            let t = tables(inp.qp, rho, (cfg.alpha, cfg.momentum, cfg.start), kmax)?;
             let run = match inp.precision {
                 Precision::F32 => runner::<f32>(inp.qp, &t, inp.x_trim, inp.u_trim, inp.limits)?,
                 Precision::F64 => runner::<f64>(inp.qp, &t, inp.x_trim, inp.u_trim, inp.limits)?,
@@ -305,6 +308,11 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
         samples: states.len(),
         active,
     };
-    let t = tables(inp.qp, rho, cfg.sigma, cfg.alpha, iterations)?;
+    let t = tables(
+        inp.qp,
+        rho,
+        (cfg.alpha, cfg.momentum, cfg.start),
+        iterations,
+    )?;
     Ok((t, tuning))
 }
