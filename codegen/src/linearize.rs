@@ -111,23 +111,38 @@ const THETA13: f64 = 5.371920351148152;
 /// theta13)))`, squared `s` times. Every degree reaches unit roundoff in
 /// backward error; low degrees just cost fewer products (at a 1 kHz rate the
 /// augmented RoboFly matrix needs degree 5: three products instead of six).
+///
+/// A matrix whose pattern decouples into blocks (see
+/// [`crate::design::blocks`]; RoboFly's augmented ZOH matrix at zero roll is
+/// an 8 x 8 longitudinal and a 5 x 5 lateral block) is exponentiated block
+/// by block, with the degree and scaling chosen from the 1-norm of the whole
+/// matrix, so every block sees the same operations as in the undivided
+/// computation.
 pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>, DiscretizeError> {
+    expm_blocks(m, &crate::design::blocks::of_matrix(m))
+}
+
+/// [`expm`] over given blocks (a partition of the indices that decouples `m`).
+fn expm_blocks(m: MatRef<'_, f64>, parts: &[Vec<usize>]) -> Result<Mat<f64>, DiscretizeError> {
+    use crate::design::blocks;
     let n = m.nrows();
-    let raw: Vec<f64> = (0..n)
-        .flat_map(|j| (0..n).map(move |i| m[(i, j)]))
-        .collect();
-    let r = dense::by_size!(n, expm_sized(&raw))?;
-    Ok(Mat::from_fn(n, n, |i, j| r[j * n + i]))
+    let norm = (0..n)
+        .map(|j| (0..n).map(|i| m[(i, j)].abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let mut out = Mat::<f64>::zeros(n, n);
+    for b in parts {
+        let raw = blocks::gather(m, b);
+        let r = dense::by_size!(b.len(), expm_sized(&raw, norm))?;
+        blocks::scatter(&mut out, b, &r);
+    }
+    Ok(out)
 }
 
 /// [`expm`] on a column-major buffer, for a dimension `size` (see
-/// [`dense::Size`]: small sizes run unrolled kernels, same arithmetic).
-fn expm_sized<S: dense::Size>(size: S, m: &[f64]) -> Result<Vec<f64>, DiscretizeError> {
+/// [`dense::Size`]: small sizes run unrolled kernels, same arithmetic);
+/// `norm` is the 1-norm that picks the degree and the scaling.
+fn expm_sized<S: dense::Size>(size: S, m: &[f64], norm: f64) -> Result<Vec<f64>, DiscretizeError> {
     let n = size.get();
-    let norm = m
-        .chunks_exact(n.max(1))
-        .map(|c| c.iter().map(|v| v.abs()).sum::<f64>())
-        .fold(0.0, f64::max);
     let mut id = vec![0.0; n * n];
     for i in 0..n {
         id[i * n + i] = 1.0;
@@ -264,6 +279,35 @@ mod tests {
             let want = from_rows(&[&[w.cos(), w.sin()], &[-w.sin(), w.cos()]]);
             let err = dense::fro((&e - &want).as_ref());
             assert!(err < 1e-15 * (1.0 + w * w), "w = {w}: error {err:.3e}");
+        }
+    }
+
+    #[test]
+    fn blocks_give_the_bits_of_the_undivided_exponential() {
+        // an interleaved ZOH-like pattern (0, 2, 4 | 1, 3), at several norms
+        // (every Pade degree, with and without scaling)
+        for s in [0.01, 0.2, 0.9, 2.0, 5.0, 40.0] {
+            let m = Mat::from_fn(5, 5, |i, j| {
+                if i % 2 != j % 2 || i == 4 {
+                    0.0
+                } else {
+                    s * (((3 * i + 7 * j) % 5) as f64 - 2.0) / 4.0
+                }
+            });
+            let parts = crate::design::blocks::of_matrix(m.as_ref());
+            assert_eq!(parts.len(), 2);
+            let split = expm_blocks(m.as_ref(), &parts).unwrap();
+            let whole = expm_blocks(m.as_ref(), &[(0..5).collect()]).unwrap();
+            for i in 0..5 {
+                for j in 0..5 {
+                    // same bits, up to the sign of an exact zero between blocks
+                    let (x, y) = (split[(i, j)], whole[(i, j)]);
+                    assert!(
+                        x.to_bits() == y.to_bits() || (x == 0.0 && y == 0.0),
+                        "s = {s}"
+                    );
+                }
+            }
         }
     }
 

@@ -11,24 +11,61 @@ use faer::{c64, Mat, MatRef};
 
 /// Eigenvalues of a square real matrix as `(re, im)`, sorted by real part then
 /// imaginary part for a stable report order. `None` if the QR algorithm fails.
+///
+/// A matrix whose nonzero pattern splits into decoupled blocks (see
+/// [`super::blocks`]) is permutation-similar to a block-diagonal matrix, so
+/// its spectrum is the union of the blocks' spectra: each block is solved on
+/// its own (RoboFly's closed loop at zero roll is a 6 x 6 and a 4 x 4 block,
+/// a third of the work of the 10 x 10 QR). The grouping comes from exact
+/// zeros only, so nothing is approximated.
 pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
     if a.nrows() == 0 {
         return Some(Vec::new());
     }
-    let ev = a.eigenvalues().ok()?;
-    let mut v: Vec<(f64, f64)> = ev.iter().map(|z| (z.re, z.im)).collect();
+    let blocks = super::blocks::of_matrix(a);
+    let mut v: Vec<(f64, f64)> = Vec::with_capacity(a.nrows());
+    if blocks.len() == 1 {
+        let ev = a.eigenvalues().ok()?;
+        v.extend(ev.iter().map(|z| (z.re, z.im)));
+    } else {
+        for b in &blocks {
+            if let [i] = b[..] {
+                if !a[(i, i)].is_finite() {
+                    return None;
+                }
+                v.push((a[(i, i)], 0.0));
+                continue;
+            }
+            let ev = super::blocks::sub(a, b).eigenvalues().ok()?;
+            v.extend(ev.iter().map(|z| (z.re, z.im)));
+        }
+    }
     v.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
     Some(v)
 }
 
-/// Smallest and largest eigenvalue of a symmetric matrix.
+/// Smallest and largest eigenvalue of a symmetric matrix (block by block
+/// when its pattern decouples, as for a diagonal weight).
 pub fn symmetric_extremes(a: MatRef<'_, f64>) -> Option<(f64, f64)> {
     if a.nrows() == 0 {
         return Some((0.0, 0.0));
     }
-    let ev = a.self_adjoint_eigenvalues(faer::Side::Lower).ok()?;
-    let lo = ev.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = ev.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for b in super::blocks::of_matrix(a) {
+        if let [i] = b[..] {
+            if !a[(i, i)].is_finite() {
+                return None;
+            }
+            lo = lo.min(a[(i, i)]);
+            hi = hi.max(a[(i, i)]);
+            continue;
+        }
+        let ev = super::blocks::sub(a, &b)
+            .self_adjoint_eigenvalues(faer::Side::Lower)
+            .ok()?;
+        lo = ev.iter().copied().fold(lo, f64::min);
+        hi = ev.iter().copied().fold(hi, f64::max);
+    }
     Some((lo, hi))
 }
 

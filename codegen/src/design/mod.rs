@@ -1,7 +1,9 @@
 //! The design stage: Riccati solvers, their certificates, and LQR at an
 //! operating point.
 
+pub mod blocks;
 pub mod certify;
+mod doubling;
 pub mod lqr;
 pub mod mpc;
 mod refine;

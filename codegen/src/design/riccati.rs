@@ -53,6 +53,7 @@
 //! `H_0 = 2 gamma W^-1 H A_g^-1`, after which the same doubling applies.
 
 use super::certify;
+use super::doubling::doubling;
 use super::refine;
 use super::TimeDomain;
 use crate::dense::{self, Lu};
@@ -411,106 +412,6 @@ fn diagnose(pr: &RiccatiProblem<'_>, red: &Reduced) -> Option<RiccatiError> {
     }
     certify::unobservable_boundary_mode(pr.domain, red.at.as_ref(), red.h.as_ref(), &eig_a)
         .map(|l| RiccatiError::NotDetectable { re: l.0, im: l.1 })
-}
-
-/// Doubling: `W = I + G H`, `A <- A W^-1 A`, `G <- G + A W^-1 G A'`,
-/// `H <- H + A' H W^-1 A`; `H` converges to the stabilizing solution.
-///
-/// All buffers are allocated once: at RoboFly size (`n = 10`) allocation
-/// and copying cost more than the arithmetic, and a gain schedule runs this
-/// loop at every grid node.
-fn doubling(
-    a: Mat<f64>,
-    g: Mat<f64>,
-    h: Mat<f64>,
-    max_steps: usize,
-) -> Result<(Mat<f64>, usize), RiccatiError> {
-    // Small sizes get their own instance with `n` a compile-time constant:
-    // the inlined kernels then unroll and vectorize (2.4x fewer
-    // instructions at n = 10) while performing the same operations in the
-    // same order, so the result does not depend on which instance ran.
-    let n = a.nrows();
-    dense::by_size!(n, doubling_sized(a, g, h, max_steps))
-}
-
-fn doubling_sized<S: dense::Size>(
-    size: S,
-    a: Mat<f64>,
-    g: Mat<f64>,
-    h: Mat<f64>,
-    max_steps: usize,
-) -> Result<(Mat<f64>, usize), RiccatiError> {
-    use dense::sq;
-    let n = size.get();
-    let raw = |m: &Mat<f64>| -> Vec<f64> {
-        (0..n)
-            .flat_map(|j| (0..n).map(move |i| m[(i, j)]))
-            .collect()
-    };
-    let (mut a, mut g, mut h) = (raw(&a), raw(&g), raw(&h));
-    let z = || vec![0.0; n * n];
-    let (mut w, mut wa, mut wg, mut t1, mut t2, mut at) = (z(), z(), z(), z(), z(), z());
-    let (mut a_next, mut g_next, mut h_next) = (z(), z(), z());
-    let mut scratch = vec![0.0; n];
-    let mut lu =
-        Lu::new(Mat::<f64>::identity(n, n).as_ref()).map_err(|e| RiccatiError::Breakdown {
-            what: "I + G H in the doubling step",
-            pivot_ratio: e.pivot_ratio,
-        })?;
-    let mut change = f64::INFINITY;
-    for k in 1..=max_steps {
-        size.mul(&g, &h, &mut w);
-        for i in 0..n {
-            w[i * n + i] += 1.0;
-        }
-        size.factor(&mut lu, &w)
-            .map_err(|e| RiccatiError::Breakdown {
-                what: "I + G H in the doubling step",
-                pivot_ratio: e.pivot_ratio,
-            })?;
-        wa.copy_from_slice(&a);
-        size.solve(&lu, &mut wa, &mut scratch);
-        wg.copy_from_slice(&g);
-        size.solve(&lu, &mut wg, &mut scratch);
-        // A W^-1 A
-        size.mul(&a, &wa, &mut a_next);
-        // G + (A W^-1 G) A'
-        sq::transpose(n, &a, &mut at);
-        size.mul(&a, &wg, &mut t1);
-        size.mul(&t1, &at, &mut t2);
-        // H + A' (H W^-1 A); wg is free again and holds dH
-        size.mul(&h, &wa, &mut t1);
-        size.mul(&at, &t1, &mut wg);
-        let (mut dh2, mut h2) = (0.0, 0.0);
-        for j in 0..n {
-            for i in 0..n {
-                let (ij, ji) = (j * n + i, i * n + j);
-                g_next[ij] = 0.5 * ((g[ij] + t2[ij]) + (g[ji] + t2[ji]));
-                let dij = 0.5 * (wg[ij] + wg[ji]);
-                let hij = 0.5 * ((h[ij] + wg[ij]) + (h[ji] + wg[ji]));
-                h_next[ij] = hij;
-                dh2 += dij * dij;
-                h2 += hij * hij;
-            }
-        }
-        if !(dh2.is_finite() && h2.is_finite() && a_next.iter().all(|v| v.is_finite())) {
-            return Err(RiccatiError::NoConvergence {
-                iterations: k,
-                change,
-            });
-        }
-        change = dh2.sqrt() / h2.sqrt().max(f64::MIN_POSITIVE);
-        std::mem::swap(&mut a, &mut a_next);
-        std::mem::swap(&mut g, &mut g_next);
-        std::mem::swap(&mut h, &mut h_next);
-        if change <= 1e-13 {
-            return Ok((Mat::from_fn(n, n, |i, j| h[j * n + i]), k));
-        }
-    }
-    Err(RiccatiError::NoConvergence {
-        iterations: max_steps,
-        change,
-    })
 }
 
 /// Cayley transform of the CARE to standard symplectic form (module docs).
