@@ -9,7 +9,8 @@ Run from the repository root, after `bash tests/python/venv.sh`:
    directory: the same file with the breakpoints replaced (u from -0.5 to
    0.5 m/s and theta from -30 to 30 deg, 21 evenly spaced each) and the name
    changed to `envelope_21`.
-2. Times `target/release/gainsched generate <that spec> --out <tmp>` with
+2. Times `target/release/gainsched generate <that spec> --out <tmp>` (under
+   $CARGO_TARGET_DIR instead of target/ when that is set, as cargo does) with
    RAYON_NUM_THREADS=1 (one core), wall clock around the subprocess, median of
    GAINSCHED_RUNS runs (each into a fresh output directory, so that every run
    really writes its file), and runs it once more with --json for the per-node
@@ -66,7 +67,10 @@ import scipy.optimize as sopt  # noqa: E402
 sys.dont_write_bytecode = True  # no __pycache__ in the source tree
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-BINARY = os.path.join(REPO, "target", "release", "gainsched")
+# cargo's target directory: $CARGO_TARGET_DIR when set (relative to the repository
+# root, where this script runs cargo), else target/
+TARGET_DIR = os.path.join(REPO, os.environ.get("CARGO_TARGET_DIR") or "target")
+BINARY = os.path.join(TARGET_DIR, "release", "gainsched")
 SHIPPED_SPEC = os.path.join(REPO, "schedules", "robofly-envelope.toml")
 SPEC_NAME = "envelope_21"
 U_BREAKPOINTS = [(i - 10) / 20 for i in range(21)]  # -0.5 .. 0.5 m/s, step 0.05
@@ -335,7 +339,8 @@ def design_inputs(spec_text):
 
 
 def ensure_binary():
-    """Builds target/release/gainsched if it is missing or older than a codegen source."""
+    """Builds the release gainsched (in cargo's target directory, see TARGET_DIR) if it is
+    missing or older than a codegen source."""
     reason = None
     if not os.path.exists(BINARY):
         reason = "missing"
