@@ -184,7 +184,10 @@ mod tests {
             let m = fast.project(&v, &mut a);
             let outcome = rows.project(&v, &[100.0, 0.0, 0.0], &mut b).outcome;
             assert_ne!(outcome, ProjectionOutcome::Failed);
-            let err = a.iter().zip(&b).fold(0.0f64, |e, (x, y)| e.max((x - y).abs()));
+            let err = a
+                .iter()
+                .zip(&b)
+                .fold(0.0f64, |e, (x, y)| e.max((x - y).abs()));
             assert!(err <= 1e-9 * size, "{v:?}: {a:?} vs {b:?}");
             assert_eq!(m, outcome != ProjectionOutcome::Inside, "{v:?}");
             assert!(rows.is_feasible(&a));
