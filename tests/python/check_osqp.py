@@ -179,7 +179,7 @@ def load_export(path):
     e["h"] = _vector(_key(ic, "h", "input_constraints"), nc, "input_constraints.h", "nc")
     admm = _key(doc, "admm", "")
     e["admm"] = {k: _number(_key(admm, k, "admm"), f"admm.{k}")
-                 for k in ("rho", "sigma", "alpha", "worst_error", "median_error")}
+                 for k in ("rho", "alpha", "momentum", "start", "worst_error", "median_error")}
     e["admm"]["iterations"] = _integer(_key(admm, "iterations", "admm"), "admm.iterations")
     e["admm"]["tolerance"] = _number(_key(admm, "tolerance", "admm"), "admm.tolerance",
                                      positive=True)
