@@ -4102,6 +4102,44 @@ pub static U_TRIM: [[f32; NU]; NODES] = [
     [1.3379198e2f32, 0e0f32, 0e0f32],
     [1.3782678e2f32, 0e0f32, 0e0f32],
 ];
+/// The pieces of the input limits' closed-form projection (see `gainsched_runtime::CoupledBox`).
+pub static LIMIT_PIECES: [gainsched_runtime::Piece<f32>; 7] = [
+    gainsched_runtime::Piece {
+        mask: 1,
+        constant: -1.4433757e2f32,
+        inv_weight: 3e0f32,
+    },
+    gainsched_runtime::Piece {
+        mask: 2,
+        constant: -1.4433757e2f32,
+        inv_weight: 3e0f32,
+    },
+    gainsched_runtime::Piece {
+        mask: 3,
+        constant: -1.4433757e2f32,
+        inv_weight: 1.5e0f32,
+    },
+    gainsched_runtime::Piece {
+        mask: 4,
+        constant: -1.4433757e2f32,
+        inv_weight: 3e0f32,
+    },
+    gainsched_runtime::Piece {
+        mask: 5,
+        constant: -1.4433757e2f32,
+        inv_weight: 1.5e0f32,
+    },
+    gainsched_runtime::Piece {
+        mask: 6,
+        constant: -1.4433757e2f32,
+        inv_weight: 1.5e0f32,
+    },
+    gainsched_runtime::Piece {
+        mask: 7,
+        constant: -1.4433757e2f32,
+        inv_weight: 1e0f32,
+    },
+];
 /// Input constraints `G u <= h`, one row each:
 /// - `A >= 0`
 /// - `A <= 250`
@@ -4129,6 +4167,13 @@ pub static SCHEDULE: gainsched_runtime::Schedule<f32, NX, NU, NS, NC> = gainsche
         ],
         h: [0e0f32, 2.5e2f32, 2.5e2f32, 2.5e2f32, 2.5e2f32, 2.5e2f32],
     },
+    coupled: Some(gainsched_runtime::CoupledBox {
+        reflected: [false, true, true],
+        centre: [0e0f32, 0e0f32, 0e0f32],
+        lower: [0e0f32, 0e0f32, 0e0f32],
+        weight: [5.7735026e-1f32, 5.7735026e-1f32, 5.7735026e-1f32],
+        pieces: &LIMIT_PIECES,
+    }),
 };
 const _: () = {
     assert!(gainsched_runtime::FORMAT_VERSION == 1, "generated for table format 1");

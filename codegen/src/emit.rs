@@ -132,7 +132,12 @@ pub fn table_bytes(spec: &Spec) -> usize {
     let nodes = spec.grid_size();
     let axes: usize = spec.axes.iter().map(|a| a.breakpoints.len()).sum();
     let nc = spec.constraints.h.len();
-    w * (axes + nodes * (nu * nx + nx + nu) + nc * (nu + 1))
+    let closed_form = spec
+        .constraints
+        .closed_form
+        .as_ref()
+        .map_or(0, |c| crate::emit_mpc::closed_form_bytes(c, spec.precision));
+    w * (axes + nodes * (nu * nx + nx + nu) + nc * (nu + 1)) + closed_form
 }
 
 /// Builds the module source (without the header comment).
@@ -236,6 +241,15 @@ pub fn module(
             constraint_docs.join("\n")
         }
     ));
+    let (closed_form_items, closed_form) = match &c.closed_form {
+        None => (TokenStream::new(), quote!(None)),
+        Some(cf) => crate::emit_mpc::closed_form(
+            cf,
+            p,
+            "LIMIT_PIECES",
+            "The pieces of the input limits' closed-form projection (see `gainsched_runtime::CoupledBox`).",
+        ),
+    };
     let (mpc_tokens, mpc_tables) = match mpc {
         Some(d) => crate::emit_mpc::items(d, p),
         None => (TokenStream::new(), Vec::new()),
@@ -263,6 +277,8 @@ pub fn module(
         /// Trim input at every node.
         pub static U_TRIM: [[#ty; NU]; NODES] = [];
 
+        #closed_form_items
+
         #constraint_doc
         pub static SCHEDULE: gainsched_runtime::Schedule<#ty, NX, NU, NS, NC> = gainsched_runtime::Schedule {
             format_version: gainsched_runtime::FORMAT_VERSION,
@@ -277,6 +293,7 @@ pub fn module(
                 g: [#(#g_rows),*],
                 h: #h,
             },
+            coupled: #closed_form,
         };
 
         const _: () = {

@@ -2,6 +2,7 @@
 //! the schedule: data only, typed by `gainsched_runtime::Mpc`, `const`
 //! asserts, round-trip floats).
 
+use crate::design::mpc::admm::Coupled;
 use crate::design::mpc::MpcDesign;
 use crate::emit::{doc, float_array, float_expr, floats, usize_lit};
 use crate::spec::Precision;
@@ -22,8 +23,8 @@ pub fn table_bytes(d: &MpcDesign, p: Precision) -> usize {
         .admm
         .coupled
         .as_ref()
-        .map_or(0, |c| 2 * c.pieces.len() + 3 * nu);
-    w * (nv * nv + 2 * nv * nx + nx + nu + nc * (nu + 1) + nu + nc * (nu + 1) + 4 + coupled)
+        .map_or(0, |c| closed_form_bytes(c, p));
+    w * (nv * nv + 2 * nv * nx + nx + nu + nc * (nu + 1) + nu + nc * (nu + 1) + 4) + coupled
 }
 
 /// One line for the file header and the report: what the tuning chose and
@@ -46,6 +47,60 @@ pub fn summary(d: &MpcDesign) -> String {
         t.median_error,
         t.tolerance
     )
+}
+
+/// A closed-form projection (`gainsched_runtime::CoupledBox`): the `static`
+/// of its pieces, named `name`, and the `Some(CoupledBox { .. })` that
+/// refers to it.
+pub fn closed_form(
+    c: &Coupled,
+    p: Precision,
+    name: &str,
+    doc_text: &str,
+) -> (TokenStream, TokenStream) {
+    let ty = match p {
+        Precision::F32 => quote!(f32),
+        Precision::F64 => quote!(f64),
+    };
+    let name = proc_macro2::Ident::new(name, proc_macro2::Span::call_site());
+    let n = usize_lit(c.pieces.len());
+    let pieces = c.pieces.iter().map(|&(mask, k, w)| {
+        let mask = proc_macro2::Literal::u32_unsuffixed(mask);
+        let (k, w) = (float_expr(k, p), float_expr(w, p));
+        quote!(gainsched_runtime::Piece { mask: #mask, constant: #k, inv_weight: #w })
+    });
+    let reflected = &c.reflected;
+    let (centre, lower, weight) = (
+        floats(&c.centre, p),
+        floats(&c.lower, p),
+        floats(&c.weight, p),
+    );
+    let doc_attr = doc(doc_text);
+    (
+        quote! {
+            #doc_attr
+            pub static #name: [gainsched_runtime::Piece<#ty>; #n] = [#(#pieces),*];
+        },
+        quote! {
+            Some(gainsched_runtime::CoupledBox {
+                reflected: [#(#reflected),*],
+                centre: #centre,
+                lower: #lower,
+                weight: #weight,
+                pieces: &#name,
+            })
+        },
+    )
+}
+
+/// Bytes of a closed-form projection's numbers: two per piece, three per
+/// input.
+pub fn closed_form_bytes(c: &Coupled, p: Precision) -> usize {
+    let w = match p {
+        Precision::F32 => 4,
+        Precision::F64 => 8,
+    };
+    w * (2 * c.pieces.len() + 3 * c.weight.len())
 }
 
 fn flat(m: &Mat<f64>, p: Precision) -> syn::Expr {
@@ -88,35 +143,12 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
     );
     let (coupled_items, coupled) = match &t.coupled {
         None => (quote!(), quote!(None)),
-        Some(c) => {
-            let n = usize_lit(c.pieces.len());
-            let pieces = c.pieces.iter().map(|&(mask, k, w)| {
-                let mask = proc_macro2::Literal::u32_unsuffixed(mask);
-                let (k, w) = (float_expr(k, p), float_expr(w, p));
-                quote!(gainsched_runtime::Piece { mask: #mask, constant: #k, inv_weight: #w })
-            });
-            let reflected = &c.reflected;
-            let (centre, lower, weight) = (
-                floats(&c.centre, p),
-                floats(&c.lower, p),
-                floats(&c.weight, p),
-            );
-            (
-                quote! {
-                    /// The pieces of the stage limits' closed-form projection (see `gainsched_runtime::CoupledBox`).
-                    pub static MPC_PIECES: [gainsched_runtime::Piece<#ty>; #n] = [#(#pieces),*];
-                },
-                quote! {
-                    Some(gainsched_runtime::CoupledBox {
-                        reflected: [#(#reflected),*],
-                        centre: #centre,
-                        lower: #lower,
-                        weight: #weight,
-                        pieces: &MPC_PIECES,
-                    })
-                },
-            )
-        }
+        Some(c) => closed_form(
+            c,
+            p,
+            "MPC_PIECES",
+            "The pieces of the stage limits' closed-form projection (see `gainsched_runtime::CoupledBox`).",
+        ),
     };
     let iterations = proc_macro2::Literal::u32_unsuffixed(t.iterations);
     let mpc_doc = doc(&format!(

@@ -274,7 +274,10 @@ fn generate_writes_module_json_and_report() {
     for key in [
         "1 grid nodes",
         "worst closed-loop eigenvalue",
-        "tables: 272 bytes",
+        // f32: axis 1 + K 30 + x_trim 10 + u_trim 3 + limits 6 x 4 = 68
+        // numbers, plus the closed-form projection's 7 pieces x 2 and
+        // 3 x 3 per-input numbers = 23: 91 x 4 bytes
+        "tables: 364 bytes",
         "wrote ",
     ] {
         assert!(report.contains(key), "missing {key}: {report}");

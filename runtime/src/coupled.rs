@@ -65,6 +65,7 @@ impl<T: Scalar, const NU: usize> CoupledBox<'_, T, NU> {
     /// Writes the projection of `v` into `out`; returns `true` when it moved
     /// `v` (a bound or the coupled row is active). A non-finite `v` gives a
     /// non-finite `out` (the caller tests for it).
+    #[inline(always)]
     pub fn project(&self, v: &[T; NU], out: &mut [T; NU]) -> bool {
         let mut p = [T::ZERO; NU];
         for ((pj, vj), (r, m)) in p

@@ -2,6 +2,7 @@
 //! control path that reads it.
 
 use crate::constraints::InputConstraints;
+use crate::coupled::CoupledBox;
 use crate::interp::{blend_mat, blend_vec, Stencil};
 use crate::law::feedback;
 use crate::project::{Dual, ProjectionOutcome};
@@ -47,6 +48,13 @@ pub struct Schedule<T: 'static, const NX: usize, const NU: usize, const NS: usiz
     pub u_trim: &'static [[T; NU]],
     /// The input limits `G u <= h`, boxes included as rows.
     pub constraints: InputConstraints<T, NU, NC>,
+    /// The same limits in closed form, when the generator recognized them as
+    /// lower bounds plus one coupled row (the RoboFly's `A >= 0`,
+    /// `A + |dA| + |Vo| <= 250`): [`Schedule::control`] then projects with
+    /// [`CoupledBox::project`], a fixed handful of operations, and keeps the
+    /// active-set projection of `constraints` as the fallback should the
+    /// result fail the feasibility test. `None`: the active-set projection.
+    pub coupled: Option<CoupledBox<'static, T, NU>>,
 }
 
 impl<T: 'static, const NX: usize, const NU: usize, const NS: usize, const NC: usize>
@@ -150,7 +158,9 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NS: usize, const NC: usi
     /// [`InputConstraints::is_feasible`] unless [`Status::INVALID_TABLE`] is
     /// returned, and:
     /// - law inside the limits: `u` is the law, no flag beyond `CLAMPED_*`;
-    /// - law outside: `u` is its exact Euclidean projection,
+    /// - law outside: `u` is its exact Euclidean projection (in closed form
+    ///   when [`Schedule::coupled`] is given and its result passes the
+    ///   feasibility test, else by the active-set method),
     ///   [`Status::LIMITED`] (with [`Status::INEXACT`] if the projection hit
     ///   its iteration limit; `u` is then feasible but not optimal);
     /// - NaN/inf in `s`, `x` or `x_ref`, or an overflowing law: `u` is the trim
@@ -187,6 +197,25 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NS: usize, const NC: usi
         if !feedback(&k, &u_tr, x, x_ref, &mut v) {
             status |= Status::NON_FINITE_STATE | Status::FALLBACK;
             return status | self.safe_trim(&st, &u_tr, u);
+        }
+        if let Some(c) = &self.coupled {
+            if self.constraints.contains_strictly(&v) {
+                *u = v;
+                return status;
+            }
+            let mut w = [T::ZERO; NU];
+            let _ = c.project(&v, &mut w);
+            if self.constraints.is_feasible(&w) {
+                // as below: a table whose trims are infeasible is reported
+                let mut start = [T::ZERO; NU];
+                let trim_status = self.safe_trim(&st, &u_tr, &mut start);
+                if !trim_status.is_empty() {
+                    *u = start;
+                    return status | Status::FALLBACK | trim_status;
+                }
+                *u = w;
+                return status | Status::LIMITED;
+            }
         }
         // The dual projection needs no start: the trim input is only the
         // fallback, computed when the dual method cannot certify its answer

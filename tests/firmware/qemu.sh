@@ -5,9 +5,9 @@
 # shift=1), compares every result with the host's bit for bit
 # (examples/firmware_compare.rs), then prints the flash/RAM split and the
 # instructions per call (tests/firmware/report.py). Fails on any differing
-# result, on a QEMU failure or timeout, and on an image over 64 KB of flash
-# or 8 KB of RAM; instruction counts over their budget are printed as
-# OVER BUDGET without failing.
+# result, on a QEMU failure or timeout, on an image over 64 KB of flash or
+# 8 KB of RAM, and on a call over its instruction budget (1,500 per
+# scheduled LQR step, 60,000 per MPC solve at N = 10).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 

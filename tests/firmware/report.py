@@ -13,8 +13,11 @@ Fails (exit 1) when the image exceeds 64 KB of flash or 8 KB of RAM (stack
 included), when the stack was used to its last word, or when the counting
 method does not check out: the calibration loop of known length must count
 as such, and every tick count must double from shift=0 to shift=1 (virtual
-time driven by executed instructions). Instruction counts over their budget
-are reported as OVER BUDGET without failing.
+time driven by executed instructions), and when a call's instruction count
+reaches its budget (a scheduled LQR step 1,500, an MPC solve 60,000). The
+counts are exact, not timings: the same image executes the same
+instructions on every run and every host, so the budget check is
+deterministic.
 """
 
 import re
@@ -249,10 +252,7 @@ def main():
         print(f"  {name:<18} {ins:>11,.1f}   budget {budget:>6,}  {verdict:<11}  {work}")
         if ins >= budget:
             over.append(f"{name}: {ins:,.0f} instructions, budget {budget:,}")
-    for o in over:
-        print(f"OVER BUDGET (instructions, not failing the build): {o}")
-
-    bad = []
+    bad = [f"instructions over budget, {o}" for o in over]
     if f["flash"] > FLASH_BUDGET:
         bad.append(f"flash {f['flash']} bytes > {FLASH_BUDGET}")
     if f["ram"] > RAM_BUDGET:
@@ -261,7 +261,7 @@ def main():
         bad.append(f"the stack was used to its last word ({stack['peak']} of {stack['reserved']} bytes): overflow")
     if bad:
         fail("; ".join(bad))
-    print(f"footprint within budget: flash {f['flash']} <= {FLASH_BUDGET}, RAM {f['ram']} <= {RAM_BUDGET}")
+    print(f"within budget: flash {f['flash']} <= {FLASH_BUDGET}, RAM {f['ram']} <= {RAM_BUDGET}, instructions per call as above")
 
 
 if __name__ == "__main__":

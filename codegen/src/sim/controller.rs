@@ -122,11 +122,7 @@ pub fn hover_node(d: &Design<'_>) -> usize {
 
 fn unlimited(spec: &Spec) -> Spec {
     let mut s = spec.clone();
-    s.constraints = Constraints {
-        g: Mat::zeros(0, spec.inputs.len()),
-        h: Vec::new(),
-        labels: Vec::new(),
-    };
+    s.constraints = Constraints::new(Mat::zeros(0, spec.inputs.len()), Vec::new(), Vec::new());
     s
 }
 

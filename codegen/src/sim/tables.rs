@@ -18,9 +18,12 @@ pub trait ScheduledLaw: Send + Sync {
     fn control(&self, s: &[f32], x: &[f32; NX], x_ref: &[f32; NX]) -> ([f32; NU], Status);
 }
 
-struct Law<const NS: usize, const NC: usize>(Schedule<f32, NX, NU, NS, NC>);
+/// Most limit rows the simulator flies (fewer are padded to this many).
+const MAX_ROWS: usize = 10;
 
-impl<const NS: usize, const NC: usize> ScheduledLaw for Law<NS, NC> {
+struct Law<const NS: usize>(Schedule<f32, NX, NU, NS, MAX_ROWS>);
+
+impl<const NS: usize> ScheduledLaw for Law<NS> {
     fn control(&self, s: &[f32], x: &[f32; NX], x_ref: &[f32; NX]) -> ([f32; NU], Status) {
         let mut sv = [0.0f32; NS];
         for (o, v) in sv.iter_mut().zip(s) {
@@ -43,10 +46,7 @@ fn leak<T>(v: Vec<T>) -> &'static [T] {
     Box::leak(v.into_boxed_slice())
 }
 
-fn build<const NS: usize, const NC: usize>(
-    spec: &Spec,
-    grid: &GridResult,
-) -> Box<dyn ScheduledLaw> {
+fn build<const NS: usize>(spec: &Spec, grid: &GridResult) -> Box<dyn ScheduledLaw> {
     let f = |v: f64| v as f32;
     let axes: [&'static [f32]; NS] =
         core::array::from_fn(|i| leak(spec.axes[i].breakpoints.iter().map(|v| f(*v)).collect()));
@@ -68,12 +68,37 @@ fn build<const NS: usize, const NC: usize>(
             .map(|n| core::array::from_fn(|j| f(n.u_trim[j])))
             .collect(),
     );
+    // rows past the spec's padded as `0 u <= 1`: never violated by a finite
+    // point, so the projection picks none of them and does the same
+    // operations on the others as with the exact row count (the firmware's)
     let c = &spec.constraints;
-    let constraints: InputConstraints<f32, NU, NC> = InputConstraints {
-        g: core::array::from_fn(|i| core::array::from_fn(|j| f(c.g[(i, j)]))),
-        h: core::array::from_fn(|i| f(c.h[i])),
+    let nc = c.h.len();
+    let constraints: InputConstraints<f32, NU, MAX_ROWS> = InputConstraints {
+        g: core::array::from_fn(|i| {
+            core::array::from_fn(|j| if i < nc { f(c.g[(i, j)]) } else { 0.0 })
+        }),
+        h: core::array::from_fn(|i| if i < nc { f(c.h[i]) } else { 1.0 }),
     };
-    Box::new(Law::<NS, NC>(Schedule {
+    let coupled = c
+        .closed_form
+        .as_ref()
+        .map(|cf| gainsched_runtime::CoupledBox {
+            reflected: core::array::from_fn(|j| cf.reflected[j]),
+            centre: core::array::from_fn(|j| f(cf.centre[j])),
+            lower: core::array::from_fn(|j| f(cf.lower[j])),
+            weight: core::array::from_fn(|j| f(cf.weight[j])),
+            pieces: leak(
+                cf.pieces
+                    .iter()
+                    .map(|&(mask, k, w)| gainsched_runtime::Piece {
+                        mask,
+                        constant: f(k),
+                        inv_weight: f(w),
+                    })
+                    .collect(),
+            ),
+        });
+    Box::new(Law::<NS>(Schedule {
         format_version: gainsched_runtime::FORMAT_VERSION,
         state_names: [""; NX],
         input_names: [""; NU],
@@ -83,22 +108,8 @@ fn build<const NS: usize, const NC: usize>(
         x_trim,
         u_trim,
         constraints,
+        coupled,
     }))
-}
-
-fn by_nc<const NS: usize>(
-    spec: &Spec,
-    grid: &GridResult,
-) -> Result<Box<dyn ScheduledLaw>, TablesError> {
-    macro_rules! arms {
-        ($($nc:literal),*) => {
-            match spec.constraints.h.len() {
-                $($nc => Ok(build::<NS, $nc>(spec, grid)),)*
-                n => Err(TablesError(format!("this one has {n} limit rows"))),
-            }
-        };
-    }
-    arms!(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
 }
 
 /// The `f32` runtime law over `grid` (the tables of `spec`, rounded exactly
@@ -112,11 +123,15 @@ pub fn scheduled_law(spec: &Spec, grid: &GridResult) -> Result<Box<dyn Scheduled
             spec.inputs.len()
         )));
     }
+    let rows = spec.constraints.h.len();
+    if rows > MAX_ROWS {
+        return Err(TablesError(format!("this one has {rows} limit rows")));
+    }
     match spec.axes.len() {
-        1 => by_nc::<1>(spec, grid),
-        2 => by_nc::<2>(spec, grid),
-        3 => by_nc::<3>(spec, grid),
-        4 => by_nc::<4>(spec, grid),
+        1 => Ok(build::<1>(spec, grid)),
+        2 => Ok(build::<2>(spec, grid)),
+        3 => Ok(build::<3>(spec, grid)),
+        4 => Ok(build::<4>(spec, grid)),
         n => Err(TablesError(format!("this one has {n} axes"))),
     }
 }

@@ -46,6 +46,24 @@ pub struct Constraints {
     pub h: Vec<f64>,
     /// Human-readable description of each row (e.g. `A <= 250`).
     pub labels: Vec<String>,
+    /// The same set as lower bounds plus one coupled row, when it has that
+    /// structure (RoboFly's does; see
+    /// [`crate::design::mpc::admm::recognize_coupled`]): the scheduled law
+    /// then projects in closed form (`gainsched_runtime::CoupledBox`).
+    pub closed_form: Option<crate::design::mpc::admm::Coupled>,
+}
+
+impl Constraints {
+    /// The constraints `g u <= h`, with their closed form when recognized.
+    pub fn new(g: Mat<f64>, h: Vec<f64>, labels: Vec<String>) -> Self {
+        let closed_form = crate::design::mpc::admm::recognize_coupled(&g, &h);
+        Self {
+            g,
+            h,
+            labels,
+            closed_form,
+        }
+    }
 }
 
 /// The model of a spec.
@@ -707,11 +725,11 @@ pub(super) fn resolve(file: &Path, text: &str, raw: RawSpec) -> Result<Spec, Spe
             }
         }
     }
-    let constraints = Constraints {
-        g: Mat::from_fn(g_rows.len(), nu, |i, j| g_rows[i][j]),
+    let constraints = Constraints::new(
+        Mat::from_fn(g_rows.len(), nu, |i, j| g_rows[i][j]),
         h,
         labels,
-    };
+    );
 
     let precision = match raw.output.as_ref().and_then(|o| o.precision.as_ref()) {
         None => Precision::F32,

@@ -44,6 +44,7 @@ pub fn robofly_schedule<T: Copy + 'static>(
         x_trim: leak(x_trim),
         u_trim: leak(u_trim),
         constraints: robofly(conv),
+        coupled: None,
     }
 }
 
@@ -175,6 +176,7 @@ fn trims_on_the_boundary_and_infeasible_tables() {
             g: [[1.0], [-1.0]],
             h: [1.0, 0.0],
         },
+        coupled: None,
     };
     let mut u = [0.0];
     let st = sch.control(&[0.3], &[-5.0], &[0.0], &mut u);
@@ -221,6 +223,7 @@ fn a_schedule_without_axes_is_the_plain_lqr_law() {
         x_trim: leak(vec![[0.0; 2]]),
         u_trim: leak(vec![[10.0, 20.0]]),
         constraints: InputConstraints { g: [], h: [] },
+        coupled: None,
     };
     let (mut u, mut w) = ([0.0; 2], [0.0; 2]);
     assert!(sch

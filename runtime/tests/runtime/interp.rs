@@ -29,6 +29,7 @@ fn schedule<const NS: usize>(
         x_trim: leak(xt),
         u_trim: leak(ut),
         constraints: InputConstraints { g: [], h: [] },
+        coupled: None,
     }
 }
 
@@ -116,6 +117,7 @@ fn nodes_are_exact_in_f32_too() {
         x_trim: leak(vals.clone()),
         u_trim: leak(vals.clone()),
         constraints: InputConstraints { g: [], h: [] },
+        coupled: None,
     };
     for (i, s) in b.iter().enumerate() {
         let (mut k, mut x, mut u) = ([[0.0f32]], [0.0f32], [0.0f32]);
@@ -376,6 +378,7 @@ static STATIC_SCHEDULE: Schedule<f32, 2, 1, 1, 2> = Schedule {
         g: [[1.0], [-1.0]],
         h: [2.0, 0.0],
     },
+    coupled: None,
 };
 const _: () = assert!(STATIC_SCHEDULE.layout_ok());
 

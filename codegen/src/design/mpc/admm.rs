@@ -90,10 +90,12 @@ pub fn scaling(qp: &CondensedQp) -> (Vec<f64>, Vec<f64>) {
 /// sign patterns of the reflected inputs over a common `|coefficient|`
 /// pattern (positive on the linear inputs), upper bounds must be implied.
 /// The result is then checked against the exact active-set projection on
-/// sampled points; `None` when anything does not fit.
+/// sampled points; `None` when anything does not fit, and for more than
+/// [`MAX_NU`] inputs or [`CHECK_ROWS`] rows (the sizes the check is compiled
+/// for: such limits keep the active-set projection).
 pub fn recognize_coupled(rows: &Mat<f64>, bounds: &[f64]) -> Option<Coupled> {
     let (nc, nu) = (rows.nrows(), rows.ncols());
-    if nu == 0 || nu > 8 {
+    if nu == 0 || nu > MAX_NU || nc > CHECK_ROWS {
         return None;
     }
     let support = |i: usize| (0..nu).filter(|&j| rows[(i, j)] != 0.0).collect::<Vec<_>>();
@@ -180,7 +182,7 @@ pub fn recognize_coupled(rows: &Mat<f64>, bounds: &[f64]) -> Option<Coupled> {
             if !lower[j].is_finite() {
                 return None;
             }
-            low[j] = lower[j];
+            low[j] = lower[j] + 0.0; // no -0 in the tables
         }
     }
     let slack = c - (0..nu).map(|j| weight[j] * low[j]).sum::<f64>();
@@ -242,7 +244,7 @@ fn check_coupled(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> bool {
             }
         };
     }
-    with_dims!(1, 2, 3, 4, 5, 6, 7, 8)
+    with_dims!(1, 2, 3, 4)
 }
 
 fn check_dims<const NU: usize>(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> bool {
@@ -286,28 +288,30 @@ fn check_dims<const NU: usize>(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> 
     true
 }
 
+/// Most rows [`check_coupled`] verifies against (the coupled row of four
+/// inputs, three reflected, is 8 rows, plus 8 bounds).
+const CHECK_ROWS: usize = 16;
+
 /// The exact projection onto `{v : rows v <= bounds}` by the runtime's
-/// active-set method (any row count up to 16).
+/// active-set method (up to [`CHECK_ROWS`] rows; the rest padded as
+/// `0 v <= 1`, which no finite point violates).
 fn project_rows<const NU: usize>(
     rows: &Mat<f64>,
     bounds: &[f64],
     v: &[f64; NU],
     out: &mut [f64; NU],
 ) -> gainsched_runtime::ProjectionOutcome {
-    macro_rules! arms {
-        ($($nc:literal),*) => {
-            match rows.nrows() {
-                $($nc => gainsched_runtime::InputConstraints::<f64, NU, $nc> {
-                    g: core::array::from_fn(|i| core::array::from_fn(|j| rows[(i, j)])),
-                    h: core::array::from_fn(|i| bounds[i]),
-                }
-                .project(v, &[0.0; NU], out)
-                .outcome,)*
-                _ => gainsched_runtime::ProjectionOutcome::Failed,
-            }
-        };
+    let nc = rows.nrows();
+    if nc > CHECK_ROWS {
+        return gainsched_runtime::ProjectionOutcome::Failed;
     }
-    arms!(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16)
+    let limits = InputConstraints::<f64, NU, CHECK_ROWS> {
+        g: core::array::from_fn(|i| {
+            core::array::from_fn(|j| if i < nc { rows[(i, j)] } else { 0.0 })
+        }),
+        h: core::array::from_fn(|i| if i < nc { bounds[i] } else { 1.0 }),
+    };
+    limits.project(v, &[0.0; NU], out).outcome
 }
 
 /// Builds the tables for `rho`, `alpha`, `momentum`, `start` and
@@ -429,7 +433,15 @@ pub struct Limits<'a> {
 
 impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, NX, NU, NC> {
     /// Rounds the tables to `T`. Fails when the dimensions do not fit
-    /// (`nx > NX`, or `nu`, `nc` other than `NU`, `NC`).
+    /// (`nx > NX`, `nu` other than `NU`, `nc > NC`).
+    ///
+    /// Rows past `nc` are padded as `0 u <= 1` in both the absolute and the
+    /// scaled limits: such a row is never violated by a finite point, so the
+    /// projections never pick it and perform the same operations on the
+    /// other rows as with exactly `nc` rows (the results are the same bits
+    /// as the generated module's, whose row count is exact). One compiled
+    /// instance then serves every row count, as the padding of the states
+    /// to `NX` does for the state count.
     pub fn new(
         qp: &CondensedQp,
         t: &AdmmTables,
@@ -437,7 +449,7 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
         u_trim: &[f64],
         limits: Limits<'_>,
     ) -> Result<Self, MpcError> {
-        if qp.nx > NX || qp.nu != NU || qp.nc != NC || x_trim.len() != qp.nx {
+        if qp.nx > NX || qp.nu != NU || qp.nc > NC || x_trim.len() != qp.nx {
             return Err(MpcError::Settings(format!(
                 "runtime tables of {NX} states, {NU} inputs, {NC} rows cannot hold {} x {} x {}",
                 qp.nx, qp.nu, qp.nc
@@ -462,15 +474,9 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
         Ok(Self {
             x_trim: xt,
             u_trim: arr(&|j| u_trim[j]),
-            constraints: InputConstraints {
-                g: core::array::from_fn(|i| core::array::from_fn(|j| c(limits.g[(i, j)]))),
-                h: core::array::from_fn(|i| c(limits.h[i])),
-            },
+            constraints: padded_rows(qp.nc, limits.g, limits.h),
             input_scale: arr(&|j| t.input_scale[j]),
-            scaled_limits: InputConstraints {
-                g: core::array::from_fn(|i| core::array::from_fn(|j| c(t.stage_rows[(i, j)]))),
-                h: core::array::from_fn(|i| c(t.stage_bounds[i])),
-            },
+            scaled_limits: padded_rows(qp.nc, &t.stage_rows, &t.stage_bounds),
             coupled: t.coupled.as_ref().map(|k| CoupledParts {
                 reflected: core::array::from_fn(|j| k.reflected[j]),
                 centre: arr(&|j| k.centre[j]),
@@ -542,6 +548,26 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
         let _ = self.constraints.project(&cand, &self.u_trim, &mut u);
         u
     }
+}
+
+/// The first `nc` rows of `g u <= h` in `T`, padded to `NC` with `0 u <= 1`
+/// (see [`OwnedMpc::new`]).
+fn padded_rows<T: FromF64, const NU: usize, const NC: usize>(
+    nc: usize,
+    g: &Mat<f64>,
+    h: &[f64],
+) -> InputConstraints<T, NU, NC> {
+    let mut out = InputConstraints {
+        g: [[T::ZERO; NU]; NC],
+        h: [T::ONE; NC],
+    };
+    for (i, (row, hi)) in out.g.iter_mut().zip(out.h.iter_mut()).enumerate().take(nc) {
+        for (j, gij) in row.iter_mut().enumerate() {
+            *gij = T::from_f64(g[(i, j)]);
+        }
+        *hi = T::from_f64(h[i]);
+    }
+    out
 }
 
 /// ADMM memory on the heap, for any horizon (host tools).
@@ -736,22 +762,25 @@ pub const MAX_NU: usize = 4;
 /// Largest constraint row count the host runner supports.
 pub const MAX_NC: usize = 10;
 
-fn by_nc<T: MemoryOf, const NU: usize>(
+fn for_nu<T: MemoryOf, const NU: usize>(
     qp: &CondensedQp,
     t: &AdmmTables,
     x_trim: &[f64],
     u_trim: &[f64],
     limits: Limits<'_>,
 ) -> Result<Box<dyn AdmmRunner>, MpcError> {
-    macro_rules! arms {
-        ($($nc:literal),*) => {
-            match qp.nc {
-                $($nc => Ok(Box::new(OwnedMpc::<T, MAX_NX, NU, $nc>::new(qp, t, x_trim, u_trim, limits)?)),)*
-                _ => Err(MpcError::TooLarge { nx: qp.nx, nu: qp.nu, nc: qp.nc }),
-            }
-        };
+    // no rows: the runtime refuses such tables (`INVALID_TABLE`), so the
+    // host refuses them too rather than run padded ones
+    if qp.nc == 0 || qp.nc > MAX_NC {
+        return Err(MpcError::TooLarge {
+            nx: qp.nx,
+            nu: qp.nu,
+            nc: qp.nc,
+        });
     }
-    arms!(1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
+    Ok(Box::new(OwnedMpc::<T, MAX_NX, NU, MAX_NC>::new(
+        qp, t, x_trim, u_trim, limits,
+    )?))
 }
 
 /// The runtime's ADMM over `t`, in precision `T`, for the QP's dimensions
@@ -771,10 +800,10 @@ pub fn runner<T: MemoryOf>(
         });
     }
     match qp.nu {
-        1 => by_nc::<T, 1>(qp, t, x_trim, u_trim, limits),
-        2 => by_nc::<T, 2>(qp, t, x_trim, u_trim, limits),
-        3 => by_nc::<T, 3>(qp, t, x_trim, u_trim, limits),
-        4 => by_nc::<T, 4>(qp, t, x_trim, u_trim, limits),
+        1 => for_nu::<T, 1>(qp, t, x_trim, u_trim, limits),
+        2 => for_nu::<T, 2>(qp, t, x_trim, u_trim, limits),
+        3 => for_nu::<T, 3>(qp, t, x_trim, u_trim, limits),
+        4 => for_nu::<T, 4>(qp, t, x_trim, u_trim, limits),
         _ => Err(MpcError::TooLarge {
             nx: qp.nx,
             nu: qp.nu,
