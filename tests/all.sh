@@ -6,7 +6,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n== %s\n' "$*"; }
+# each step prints the seconds since the start, to see where CI time goes
+step() { printf '\n== %s (at %d s)\n' "$*" "$SECONDS"; }
 
 step "toolchain: rustfmt, clippy, thumbv7em-none-eabihf"
 rustup component add rustfmt clippy
@@ -28,11 +29,16 @@ cargo build -p gainsched-runtime --target thumbv7em-none-eabihf --release
 step "cargo test"
 cargo test --workspace
 
-cargo build --release -p gainsched-codegen --bin gainsched
+# The CLI as the tests built it (dev profile: the codegen crate optimized,
+# its dependencies not; ~1.5x the release binary's time on these jobs): a
+# release build of the whole dependency tree would double the compile time
+# of this command for a few seconds saved below.
+cargo build -p gainsched-codegen --bin gainsched
+gainsched=target/debug/gainsched
 
 step "checked-in generated schedules are up to date"
 for spec in schedules/*.toml; do
-    target/release/gainsched generate "$spec" --out schedules --check
+    $gainsched generate "$spec" --out schedules --check
 done
 
 step "firmware build step (build.rs generates the envelope) for thumbv7em-none-eabihf"
@@ -42,12 +48,14 @@ cargo test --manifest-path examples/firmware-build/Cargo.toml --target-dir targe
 
 step "SciPy cross-check"
 bash tests/python/venv.sh
-target/py-venv/bin/python tests/python/check_scipy.py --bin target/release/gainsched
+target/py-venv/bin/python tests/python/check_scipy.py --bin $gainsched
 
 step "MPC: OSQP cross-check of exported QP instances (N = 10 and N = 20)"
-target/release/gainsched mpc schedules/robofly-envelope.toml --export-qp target/mpc-qp-n10.json --samples 200
-target/release/gainsched mpc schedules/robofly-envelope.toml --horizon 20 --export-qp target/mpc-qp-n20.json --samples 200
+$gainsched mpc schedules/robofly-envelope.toml --export-qp target/mpc-qp-n10.json --samples 200
+$gainsched mpc schedules/robofly-envelope.toml --horizon 20 --export-qp target/mpc-qp-n20.json --samples 200
 target/py-venv/bin/python tests/python/check_osqp.py target/mpc-qp-n10.json target/mpc-qp-n20.json
 
 step "Cortex-M4F in QEMU: firmware results bit-identical to the host, footprint and instruction counts"
 bash tests/firmware/qemu.sh
+
+step "all checks passed"

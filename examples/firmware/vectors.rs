@@ -116,6 +116,12 @@ pub const VECTORS: &[Vector] = &[
         ZERO,
     ),
     vector("saturate-low", with(ZERO, &[(W, 150.0), (PHI, -2.0)]), ZERO),
+    // saturating inside a cell: the full interpolation and the projection
+    vector(
+        "saturate-cell",
+        with(ZERO, &[(U, 0.2), (W, -150.0), (PHI, 2.0), (THETA, DEG10)]),
+        ZERO,
+    ),
     vector(
         "saturate-outside",
         with(ZERO, &[(U, 0.8), (W, -200.0), (PHI, 2.5), (THETA, -0.7)]),

@@ -33,7 +33,11 @@ pub(crate) fn feedback<T: Scalar, const N: usize, const M: usize>(
     x_ref: &[T; N],
     u: &mut [T; M],
 ) -> bool {
-    if !x.iter().chain(x_ref.iter()).all(|v| v.is_finite()) {
+    // A NaN or infinite `x_j - x_ref_j` (a non-finite input, or a
+    // difference that overflows) makes every `acc` NaN or infinite (`0 inf`
+    // is NaN), so the test of the result below catches it: no separate test
+    // of the 2 N inputs, except without inputs to catch it in.
+    if M == 0 && !x.iter().chain(x_ref.iter()).all(|v| v.is_finite()) {
         return false;
     }
     let mut dx = [T::ZERO; N];
@@ -69,6 +73,32 @@ mod tests {
         let mut u = [0.0; 1];
         assert!(!lqr_law(&k, &[3.0], &[f32::NAN, 0.0], &[0.0, 0.0], &mut u));
         assert_eq!(u, [3.0]);
+    }
+
+    #[test]
+    fn any_non_finite_entry_is_caught_by_the_result_test() {
+        // a zero gain column: the NaN or infinity enters as 0 * inf = NaN
+        let k = [[0.0f32, 2.0], [0.0, -1.0]];
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let mut u = [0.0; 2];
+            assert!(!lqr_law(&k, &[3.0, 4.0], &[bad, 0.0], &[0.0, 0.0], &mut u));
+            assert_eq!(u, [3.0, 4.0]);
+            assert!(!lqr_law(&k, &[3.0, 4.0], &[0.0, 0.0], &[0.0, bad], &mut u));
+            // inf - inf in the difference
+            assert!(!lqr_law(&k, &[3.0, 4.0], &[bad, bad], &[bad, bad], &mut u));
+        }
+        // finite inputs whose difference overflows
+        assert!(!lqr_law(
+            &k,
+            &[3.0, 4.0],
+            &[0.0, 3e38],
+            &[0.0, -3e38],
+            &mut [0.0; 2]
+        ));
+        // no inputs: the explicit test
+        let none: [[f32; 2]; 0] = [];
+        assert!(!lqr_law(&none, &[], &[f32::NAN, 0.0], &[0.0, 0.0], &mut []));
+        assert!(lqr_law(&none, &[], &[1.0, 0.0], &[0.0, 0.0], &mut []));
     }
 
     #[test]

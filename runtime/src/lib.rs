@@ -9,8 +9,11 @@
 //!   outside);
 //! - [`Schedule::control`]: the law `u = u_trim(s) - K(s) (x - x_ref)`
 //!   followed by the exact Euclidean projection onto the input polytope
-//!   `G u <= h` ([`InputConstraints::project`]: a dual active-set method,
-//!   with a bounded primal active-set method as its certified fallback);
+//!   `G u <= h`: in closed form ([`CoupledBox`]) when the generator
+//!   recognized the limits as lower bounds plus one coupled row (the
+//!   RoboFly's are), else, and as the fallback, by
+//!   [`InputConstraints::project`] (a dual active-set method, with a bounded
+//!   primal active-set method as its certified fallback);
 //! - [`Mpc::solve`]: the condensed MPC with input limits, by a
 //!   Douglas-Rachford (ADMM) splitting with a fixed iteration count over
 //!   generator-made tables, warm-started, its first input projected onto

@@ -198,21 +198,21 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NS: usize, const NC: usi
             status |= Status::NON_FINITE_STATE | Status::FALLBACK;
             return status | self.safe_trim(&st, &u_tr, u);
         }
+        // The closed form, when given, decides inside or outside itself; its
+        // answer is accepted only after the test against `constraints` (the
+        // exact test `v` must pass to be returned as is, the feasibility
+        // test for a projected point), and the active-set projection below
+        // handles whatever fails that test. A projected point is returned
+        // without testing the trims: they are only used (and tested) when
+        // they are the output.
         if let Some(c) = &self.coupled {
-            if self.constraints.contains_strictly(&v) {
-                *u = v;
-                return status;
-            }
             let mut w = [T::ZERO; NU];
-            let _ = c.project(&v, &mut w);
-            if self.constraints.is_feasible(&w) {
-                // as below: a table whose trims are infeasible is reported
-                let mut start = [T::ZERO; NU];
-                let trim_status = self.safe_trim(&st, &u_tr, &mut start);
-                if !trim_status.is_empty() {
-                    *u = start;
-                    return status | Status::FALLBACK | trim_status;
+            if !c.project(&v, &mut w) {
+                if self.constraints.contains_strictly(&v) {
+                    *u = v;
+                    return status;
                 }
+            } else if self.constraints.is_feasible(&w) {
                 *u = w;
                 return status | Status::LIMITED;
             }

@@ -197,6 +197,7 @@ fn mpc_dims<O: Write>(out: &mut O) -> fmt::Result {
 pub fn run<O: Write>(out: &mut O) -> fmt::Result {
     let inside = vector("inside-3cm")?;
     let saturated = vector("saturate-high")?;
+    let saturated_cell = vector("saturate-cell")?;
     // before SysTick runs: its exception entries would count
     stack_needs(out, saturated)?;
     mpc_dims(out)?;
@@ -224,6 +225,7 @@ pub fn run<O: Write>(out: &mut O) -> fmt::Result {
 
     lqr(out, "lqr-inside", inside)?;
     lqr(out, "lqr-limited", saturated)?;
+    lqr(out, "lqr-limited-cell", saturated_cell)?;
     mpc(out, "mpc-cold-inside", inside, true)?;
     mpc(out, "mpc-cold-limited", saturated, true)?;
     mpc(out, "mpc-warm-limited", saturated, false)?;
