@@ -483,6 +483,18 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
     /// `P` of every stage of `v` into `z`; (any moved, any inexact).
     fn project_stages(&self, v: &[T], z: &mut [T]) -> (bool, bool) {
         let (mut moved, mut inexact) = (false, false);
+        if let Some(c) = &self.coupled {
+            // the closed form straight into `z`, inlined in this loop (the
+            // same operations as `project_stage`, without its copies)
+            for (v_k, z_k) in v.chunks_exact(NU).zip(z.chunks_exact_mut(NU)) {
+                if let (Ok(v_k), Ok(z_k)) =
+                    (<&[T; NU]>::try_from(v_k), <&mut [T; NU]>::try_from(z_k))
+                {
+                    moved |= c.project(v_k, z_k);
+                }
+            }
+            return (moved, inexact);
+        }
         for (v_k, z_k) in v.chunks_exact(NU).zip(z.chunks_exact_mut(NU)) {
             let (Ok(v_k), Ok(z_k)) = (<&[T; NU]>::try_from(v_k), <&mut [T; NU]>::try_from(z_k))
             else {

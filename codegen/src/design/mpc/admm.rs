@@ -288,9 +288,10 @@ fn check_dims<const NU: usize>(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> 
     true
 }
 
-/// Most rows [`check_coupled`] verifies against (the coupled row of four
-/// inputs, three reflected, is 8 rows, plus 8 bounds).
-const CHECK_ROWS: usize = 16;
+/// Most rows the closed-form check of [`recognize_coupled`] verifies
+/// against (the coupled row of four inputs, three reflected, is 8 rows,
+/// plus 8 bounds).
+pub const CHECK_ROWS: usize = 16;
 
 /// The exact projection onto `{v : rows v <= bounds}` by the runtime's
 /// active-set method (up to [`CHECK_ROWS`] rows; the rest padded as
