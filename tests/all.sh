@@ -29,12 +29,16 @@ cargo build -p gainsched-runtime --target thumbv7em-none-eabihf --release
 step "cargo test"
 cargo test --workspace
 
-# The CLI as the tests built it (dev profile: the codegen crate optimized,
-# its dependencies not; ~1.5x the release binary's time on these jobs): a
-# release build of the whole dependency tree would double the compile time
-# of this command for a few seconds saved below.
-cargo build -p gainsched-codegen --bin gainsched
+# The CLI exactly as `cargo test` built it for the CLI tests (the codegen
+# crate optimized, its dependencies not; ~1.5x the release binary's time on
+# these jobs). A release build of the whole dependency tree, or even a
+# `cargo build` in the dev profile (cargo keys its artifacts by profile, so
+# that rebuilds the codegen crate), would cost minutes for seconds saved.
 gainsched=target/debug/gainsched
+if [ ! -x "$gainsched" ] || [ "$gainsched" -ot codegen/src/main.rs ]; then
+    echo "error: $gainsched is missing or older than codegen/src/main.rs after cargo test" >&2
+    exit 1
+fi
 
 step "checked-in generated schedules are up to date"
 for spec in schedules/*.toml; do
@@ -44,7 +48,10 @@ done
 step "firmware build step (build.rs generates the envelope) for thumbv7em-none-eabihf"
 cargo clippy --manifest-path examples/firmware-build/Cargo.toml --target thumbv7em-none-eabihf --release --target-dir target -- -D warnings
 cargo build --manifest-path examples/firmware-build/Cargo.toml --target thumbv7em-none-eabihf --release --target-dir target
-cargo test --manifest-path examples/firmware-build/Cargo.toml --target-dir target
+# --release: the build dependencies (the codegen library, built for the host
+# by the two commands above) are reused instead of built again for the dev
+# profile
+cargo test --release --manifest-path examples/firmware-build/Cargo.toml --target-dir target
 
 step "SciPy cross-check"
 bash tests/python/venv.sh
