@@ -1,7 +1,9 @@
 //! `Schedule::control`: the law inside the limits, the projection outside,
 //! the trim input for non-finite inputs, fallbacks and bad tables.
 
-use gainsched_runtime::{lqr_law, InputConstraints, Schedule, Status, FORMAT_VERSION};
+use gainsched_runtime::{
+    lqr_law, CoupledBox, InputConstraints, Piece, Schedule, Status, FORMAT_VERSION,
+};
 
 use crate::support::{axis, brute_force_projection, leak, rel_violation, robofly, robofly_g, Rng};
 
@@ -240,5 +242,128 @@ fn status_debug_names_the_flags() {
     assert_eq!(
         format!("{:?}", Status::CLAMPED_AXIS_1 | Status::LIMITED),
         "Status(CLAMPED_AXIS_1 | LIMITED)"
+    );
+}
+
+/// The RoboFly envelope's six rows (`A ± dA ± Vo <= 250`, `A >= 0`,
+/// `A <= 250`) and the same set in closed form: `A + |dA| + |Vo| <= 250`,
+/// `A >= 0`, with the pieces of the `CoupledBox` module formulas (unit
+/// weights, `k_F = -250`, `w_F = 1 / |F|`).
+fn envelope_limits<T: Copy>(
+    conv: impl Fn(f64) -> T,
+) -> (InputConstraints<T, 3, 6>, CoupledBox<'static, T, 3>) {
+    let (g, h) = robofly_g();
+    let limits = InputConstraints {
+        g: std::array::from_fn(|i| std::array::from_fn(|j| conv(g[i][j]))),
+        h: std::array::from_fn(|i| conv(h[i])),
+    };
+    let pieces: Vec<Piece<T>> = (1u32..8)
+        .map(|mask| Piece {
+            mask,
+            constant: conv(-250.0),
+            inv_weight: conv(1.0 / f64::from(mask.count_ones())),
+        })
+        .collect();
+    let closed = CoupledBox {
+        reflected: [false, true, true],
+        centre: [conv(0.0); 3],
+        lower: [conv(0.0); 3],
+        weight: [conv(1.0); 3],
+        pieces: leak(pieces),
+    };
+    (limits, closed)
+}
+
+/// `Schedule::control` with the closed form: the same answers as the
+/// active-set projection (reference: the brute-force enumeration of active
+/// sets), inside and outside the limits, in f64 and f32.
+#[test]
+fn the_closed_form_projection_gives_the_exact_projection() {
+    let (g, h) = robofly_g();
+    let g: Vec<Vec<f64>> = g[..6].iter().map(|r| r.to_vec()).collect();
+    let h = &h[..6];
+    // the RoboFly-shaped schedule with the envelope's six rows instead of ten
+    fn with_rows<T: Copy + 'static>(
+        b: Schedule<T, 10, 3, 2, 10>,
+        constraints: InputConstraints<T, 3, 6>,
+        coupled: Option<CoupledBox<'static, T, 3>>,
+    ) -> Schedule<T, 10, 3, 2, 6> {
+        Schedule {
+            format_version: b.format_version,
+            state_names: b.state_names,
+            input_names: b.input_names,
+            axis_names: b.axis_names,
+            axes: b.axes,
+            k: b.k,
+            x_trim: b.x_trim,
+            u_trim: b.u_trim,
+            constraints,
+            coupled,
+        }
+    }
+    let (limits, closed) = envelope_limits(|x| x);
+    let exact = with_rows(robofly_schedule(51, |x| x), limits, None);
+    let fast = with_rows(robofly_schedule(51, |x| x), limits, Some(closed));
+    let (limits32, closed32) = envelope_limits(|x| x as f32);
+    let fast32 = with_rows(robofly_schedule(51, |x| x as f32), limits32, Some(closed32));
+    let mut rng = Rng(52);
+    let (mut inside, mut limited) = (0, 0);
+    for n in 0..3000 {
+        let s = [rng.range(-0.1, 0.5), rng.range(-0.6, 0.6)];
+        let size = [0.05, 2.0, 20.0][n % 3];
+        let x: [f64; 10] = std::array::from_fn(|_| rng.range(-size, size));
+        let (mut u, mut u_exact) = ([0.0; 3], [0.0; 3]);
+        let st = fast.control(&s, &x, &[0.0; 10], &mut u);
+        let st_exact = exact.control(&s, &x, &[0.0; 10], &mut u_exact);
+        assert_eq!(st, st_exact, "x {x:?}");
+        let (mut k, mut xt, mut ut) = ([[0.0; 10]; 3], [0.0; 10], [0.0; 3]);
+        fast.lookup(&s, &mut k, &mut xt, &mut ut);
+        let mut law = [0.0; 3];
+        assert!(lqr_law(&k, &ut, &x, &[0.0; 10], &mut law));
+        let want = brute_force_projection(&g, h, &law).expect("non-empty");
+        let scale = 1.0 + law.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in u.iter().zip(&want) {
+            assert!((a - b).abs() <= 1e-9 * scale, "{u:?} against {want:?}");
+        }
+        assert!(fast.constraints.is_feasible(&u));
+        if st.contains(Status::LIMITED) {
+            limited += 1;
+            // the closed form's answer itself, not the fallback's
+            let mut w = [0.0; 3];
+            assert!(closed.project(&law, &mut w));
+            assert_eq!(u, w, "the closed-form path answered");
+        } else {
+            inside += 1;
+            assert_eq!(u, law, "inside the limits the law passes unchanged");
+        }
+        // f32: feasible, and the f64 projection to f32 rounding of 250 V
+        let x32 = x.map(|v| v as f32);
+        let s32 = s.map(|v| v as f32);
+        let mut u32 = [0.0f32; 3];
+        let st32 = fast32.control(&s32, &x32, &[0.0; 10], &mut u32);
+        assert!(
+            st32.is_ok() && fast32.constraints.is_feasible(&u32),
+            "{st32:?}"
+        );
+        let (k32, ut32) = {
+            let (mut k, mut xt, mut ut) = ([[0.0f32; 10]; 3], [0.0f32; 10], [0.0f32; 3]);
+            fast32.lookup(&s32, &mut k, &mut xt, &mut ut);
+            (k, ut)
+        };
+        let mut law32 = [0.0f32; 3];
+        assert!(lqr_law(&k32, &ut32, &x32, &[0.0; 10], &mut law32));
+        let law32: Vec<f64> = law32.iter().map(|v| f64::from(*v)).collect();
+        let want32 = brute_force_projection(&g, h, &law32).expect("non-empty");
+        let scale32 = 1.0 + law32.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in u32.iter().zip(&want32) {
+            assert!(
+                (f64::from(*a) - b).abs() <= 1e-5 * scale32,
+                "{u32:?} against {want32:?}"
+            );
+        }
+    }
+    assert!(
+        inside > 500 && limited > 1000,
+        "inside {inside}, limited {limited}"
     );
 }
