@@ -2,6 +2,7 @@
 //! runtime's own `Schedule::control`: the simulator flies exactly the code
 //! and the numbers the firmware uses.
 
+use crate::design::mpc::admm::padded_rows;
 use crate::schedule::GridResult;
 use crate::spec::Spec;
 use gainsched_runtime::{InputConstraints, Schedule, Status};
@@ -68,17 +69,10 @@ fn build<const NS: usize>(spec: &Spec, grid: &GridResult) -> Box<dyn ScheduledLa
             .map(|n| core::array::from_fn(|j| f(n.u_trim[j])))
             .collect(),
     );
-    // rows past the spec's padded as `0 u <= 1`: never violated by a finite
-    // point, so the projection picks none of them and does the same
-    // operations on the others as with the exact row count (the firmware's)
+    // rows padded to MAX_ROWS: the same operations on the real rows as the
+    // firmware's exact row count (see `padded_rows`)
     let c = &spec.constraints;
-    let nc = c.h.len();
-    let constraints: InputConstraints<f32, NU, MAX_ROWS> = InputConstraints {
-        g: core::array::from_fn(|i| {
-            core::array::from_fn(|j| if i < nc { f(c.g[(i, j)]) } else { 0.0 })
-        }),
-        h: core::array::from_fn(|i| if i < nc { f(c.h[i]) } else { 1.0 }),
-    };
+    let constraints: InputConstraints<f32, NU, MAX_ROWS> = padded_rows(&c.g, &c.h);
     let coupled = c
         .closed_form
         .as_ref()
@@ -87,16 +81,7 @@ fn build<const NS: usize>(spec: &Spec, grid: &GridResult) -> Box<dyn ScheduledLa
             centre: core::array::from_fn(|j| f(cf.centre[j])),
             lower: core::array::from_fn(|j| f(cf.lower[j])),
             weight: core::array::from_fn(|j| f(cf.weight[j])),
-            pieces: leak(
-                cf.pieces
-                    .iter()
-                    .map(|&(mask, k, w)| gainsched_runtime::Piece {
-                        mask,
-                        constant: f(k),
-                        inv_weight: f(w),
-                    })
-                    .collect(),
-            ),
+            pieces: leak(cf.pieces_in()),
         });
     Box::new(Law::<NS>(Schedule {
         format_version: gainsched_runtime::FORMAT_VERSION,

@@ -58,6 +58,20 @@ pub struct Coupled {
     pub pieces: Vec<(u32, f64, f64)>,
 }
 
+impl Coupled {
+    /// The pieces in the table precision `T`.
+    pub fn pieces_in<T: FromF64>(&self) -> Vec<Piece<T>> {
+        self.pieces
+            .iter()
+            .map(|&(mask, constant, inv_weight)| Piece {
+                mask,
+                constant: T::from_f64(constant),
+                inv_weight: T::from_f64(inv_weight),
+            })
+            .collect()
+    }
+}
+
 /// The diagonal scalings `(D, E)` of a QP (see [`AdmmTables`]).
 pub fn scaling(qp: &CondensedQp) -> (Vec<f64>, Vec<f64>) {
     let d: Vec<f64> = (0..qp.nu)
@@ -248,16 +262,8 @@ fn check_coupled(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> bool {
 }
 
 fn check_dims<const NU: usize>(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> bool {
-    use gainsched_runtime::{CoupledBox, Piece, ProjectionOutcome};
-    let pieces: Vec<Piece<f64>> = c
-        .pieces
-        .iter()
-        .map(|&(mask, constant, inv_weight)| Piece {
-            mask,
-            constant,
-            inv_weight,
-        })
-        .collect();
+    use gainsched_runtime::{CoupledBox, ProjectionOutcome};
+    let pieces = c.pieces_in::<f64>();
     let fast = CoupledBox::<f64, NU> {
         reflected: core::array::from_fn(|j| c.reflected[j]),
         centre: core::array::from_fn(|j| c.centre[j]),
@@ -306,12 +312,7 @@ fn project_rows<const NU: usize>(
     if nc > CHECK_ROWS {
         return gainsched_runtime::ProjectionOutcome::Failed;
     }
-    let limits = InputConstraints::<f64, NU, CHECK_ROWS> {
-        g: core::array::from_fn(|i| {
-            core::array::from_fn(|j| if i < nc { rows[(i, j)] } else { 0.0 })
-        }),
-        h: core::array::from_fn(|i| if i < nc { bounds[i] } else { 1.0 }),
-    };
+    let limits: InputConstraints<f64, NU, CHECK_ROWS> = padded_rows(rows, bounds);
     limits.project(v, &[0.0; NU], out).outcome
 }
 
@@ -475,23 +476,15 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
         Ok(Self {
             x_trim: xt,
             u_trim: arr(&|j| u_trim[j]),
-            constraints: padded_rows(qp.nc, limits.g, limits.h),
+            constraints: padded_rows(limits.g, limits.h),
             input_scale: arr(&|j| t.input_scale[j]),
-            scaled_limits: padded_rows(qp.nc, &t.stage_rows, &t.stage_bounds),
+            scaled_limits: padded_rows(&t.stage_rows, &t.stage_bounds),
             coupled: t.coupled.as_ref().map(|k| CoupledParts {
                 reflected: core::array::from_fn(|j| k.reflected[j]),
                 centre: arr(&|j| k.centre[j]),
                 lower: arr(&|j| k.lower[j]),
                 weight: arr(&|j| k.weight[j]),
-                pieces: k
-                    .pieces
-                    .iter()
-                    .map(|&(mask, constant, inv_weight)| Piece {
-                        mask,
-                        constant: c(constant),
-                        inv_weight: c(inv_weight),
-                    })
-                    .collect(),
+                pieces: k.pieces_in(),
             }),
             kkt_inverse: (0..nv * nv)
                 .map(|k| c(t.kkt_inverse[(k / nv, k % nv)]))
@@ -551,10 +544,12 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
     }
 }
 
-/// The first `nc` rows of `g u <= h` in `T`, padded to `NC` with `0 u <= 1`
-/// (see [`OwnedMpc::new`]).
-fn padded_rows<T: FromF64, const NU: usize, const NC: usize>(
-    nc: usize,
+/// `g u <= h` in `T`, its rows padded to `NC` with `0 u <= 1`: no finite
+/// point violates such a row, so the runtime's projections never pick one
+/// and do the same operations on the real rows as with their exact count
+/// (see [`OwnedMpc::new`]). Rows past `NC` are dropped: callers check the
+/// count first.
+pub fn padded_rows<T: FromF64, const NU: usize, const NC: usize>(
     g: &Mat<f64>,
     h: &[f64],
 ) -> InputConstraints<T, NU, NC> {
@@ -562,7 +557,13 @@ fn padded_rows<T: FromF64, const NU: usize, const NC: usize>(
         g: [[T::ZERO; NU]; NC],
         h: [T::ONE; NC],
     };
-    for (i, (row, hi)) in out.g.iter_mut().zip(out.h.iter_mut()).enumerate().take(nc) {
+    for (i, (row, hi)) in out
+        .g
+        .iter_mut()
+        .zip(out.h.iter_mut())
+        .enumerate()
+        .take(h.len())
+    {
         for (j, gij) in row.iter_mut().enumerate() {
             *gij = T::from_f64(g[(i, j)]);
         }
