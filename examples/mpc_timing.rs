@@ -112,9 +112,10 @@ fn run(path: &Path) -> Result<Value, String> {
         })
         .collect();
     let nv = d.qp.nv();
-    // Douglas-Rachford: M (2z - t^) per iteration (plus N stage projections,
-    // not multiply-adds), the two state gains once per solve
-    let per_iteration = nv * nv;
+    // Douglas-Rachford: M (2z - t^) per iteration over M's diagonal blocks
+    // (plus N stage projections, not multiply-adds), the two state gains
+    // once per solve
+    let per_iteration = d.admm.macs_per_iteration();
     let iterations = d.tuning.iterations as usize;
     let per_solve = iterations * per_iteration + 2 * nv * d.qp.nx;
     Ok(json!({

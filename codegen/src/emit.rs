@@ -254,6 +254,11 @@ pub fn module(
         Some(d) => crate::emit_mpc::items(d, p),
         None => (TokenStream::new(), Vec::new()),
     };
+    let format = proc_macro2::Literal::u32_unsuffixed(gainsched_runtime::FORMAT_VERSION);
+    let format_text = format!(
+        "generated for table format {}",
+        gainsched_runtime::FORMAT_VERSION
+    );
     let tokens = quote! {
         /// Number of states.
         pub const NX: usize = #nx_l;
@@ -297,7 +302,7 @@ pub fn module(
         };
 
         const _: () = {
-            assert!(gainsched_runtime::FORMAT_VERSION == 1, "generated for table format 1");
+            assert!(gainsched_runtime::FORMAT_VERSION == #format, #format_text);
             assert!(#axis_product == NODES, "grid size");
             assert!(SCHEDULE.layout_ok(), "table lengths match the grid");
             #(#axis_checks)*

@@ -17,14 +17,18 @@ pub fn table_bytes(d: &MpcDesign, p: Precision) -> usize {
         Precision::F64 => 8,
     };
     let (nx, nu, nc, nv) = (d.qp.nx, d.qp.nu, d.qp.nc, d.qp.nv());
-    // M, -(H + rho I)^-1 F, -H^-1 F; trims; limits; scales and stage rows/bounds;
-    // 4 settings; the closed-form pieces and their 3 per-input vectors
+    // M's blocks, -(H + rho I)^-1 F, -H^-1 F; trims; limits; scales and stage
+    // rows/bounds; 4 settings; the closed-form pieces and their 3 per-input
+    // vectors; one byte per block
     let coupled = d
         .admm
         .coupled
         .as_ref()
         .map_or(0, |c| closed_form_bytes(c, p));
-    w * (nv * nv + 2 * nv * nx + nx + nu + nc * (nu + 1) + nu + nc * (nu + 1) + 4) + coupled
+    let kkt = d.admm.macs_per_iteration();
+    w * (kkt + 2 * nv * nx + nx + nu + nc * (nu + 1) + nu + nc * (nu + 1) + 4)
+        + coupled
+        + d.admm.input_blocks.len()
 }
 
 /// One line for the file header and the report: what the tuning chose and
@@ -103,6 +107,12 @@ pub fn closed_form_bytes(c: &Coupled, p: Precision) -> usize {
     w * (2 * c.pieces.len() + 3 * c.weight.len())
 }
 
+/// `m` row-major, rows in input-major order (the runtime's).
+fn flat_rows(t: &crate::design::mpc::admm::AdmmTables, m: &Mat<f64>, p: Precision) -> syn::Expr {
+    let m = t.input_major_rows(m);
+    flat(&m, p)
+}
+
 fn flat(m: &Mat<f64>, p: Precision) -> syn::Expr {
     let v: Vec<f64> = (0..m.nrows())
         .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
@@ -151,6 +161,12 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
         ),
     };
     let iterations = proc_macro2::Literal::u32_unsuffixed(t.iterations);
+    let kkt_len = usize_lit(t.macs_per_iteration());
+    let blocks = t
+        .input_blocks
+        .iter()
+        .map(|&b| proc_macro2::Literal::u8_unsuffixed(u8::try_from(b).unwrap_or(u8::MAX)));
+    let n_blocks = usize_lit(t.input_blocks.len());
     let mpc_doc = doc(&format!(
         "The condensed MPC (see `gainsched_runtime::Mpc`).\n\n{}.",
         summary(d)
@@ -164,11 +180,15 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
         pub const MPC_NZ: usize = #nz;
         /// The memory the MPC needs (one per controller: it carries the warm start).
         pub type MpcWorkspace = gainsched_runtime::AdmmWorkspace<#ty, MPC_NV>;
-        /// `M = rho (H + rho I)^-1` in scaled coordinates, row-major.
-        pub static MPC_KKT_INVERSE: [#ty; MPC_NV * MPC_NV] = [];
-        /// `-(H + rho I)^-1 F`, row-major (`MPC_NV x NX`).
+        /// The inputs in each diagonal block of `M` (see `gainsched_runtime::Mpc::input_blocks`).
+        pub static MPC_INPUT_BLOCKS: [u8; #n_blocks] = [#(#blocks),*];
+        /// Entries of `M`'s diagonal blocks, `sum_b (n_b MPC_HORIZON)^2`: its multiply-adds per iteration.
+        pub const MPC_KKT_LEN: usize = #kkt_len;
+        /// `M = rho (H + rho I)^-1` in scaled coordinates, input-major: its diagonal blocks, each row-major.
+        pub static MPC_KKT_INVERSE: [#ty; MPC_KKT_LEN] = [];
+        /// `-(H + rho I)^-1 F`, row-major (`MPC_NV x NX`, rows input-major).
         pub static MPC_STATE_GAIN: [#ty; MPC_NV * NX] = [];
-        /// `-H^-1 F`, row-major (`MPC_NV x NX`): the unconstrained optimum.
+        /// `-H^-1 F`, row-major (`MPC_NV x NX`, rows input-major): the unconstrained optimum.
         pub static MPC_UNCONSTRAINED_GAIN: [#ty; MPC_NV * NX] = [];
         #coupled_items
         #mpc_doc
@@ -187,6 +207,7 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
                 h: #stage_bounds,
             },
             coupled: #coupled,
+            input_blocks: &MPC_INPUT_BLOCKS,
             kkt_inverse: &MPC_KKT_INVERSE,
             state_gain: &MPC_STATE_GAIN,
             unconstrained_gain: &MPC_UNCONSTRAINED_GAIN,
@@ -204,9 +225,12 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
         };
     };
     let tables = vec![
-        ("MPC_KKT_INVERSE", flat(&t.kkt_inverse, p)),
-        ("MPC_STATE_GAIN", flat(&t.state_gain, p)),
-        ("MPC_UNCONSTRAINED_GAIN", flat(&t.unconstrained_gain, p)),
+        ("MPC_KKT_INVERSE", float_array(&t.kkt_blocks(), p)),
+        ("MPC_STATE_GAIN", flat_rows(t, &t.state_gain, p)),
+        (
+            "MPC_UNCONSTRAINED_GAIN",
+            flat_rows(t, &t.unconstrained_gain, p),
+        ),
     ];
     (tokens, tables)
 }

@@ -341,3 +341,50 @@ fn the_envelope_limits_have_the_closed_form_projection() {
     bounds[3] *= 0.9;
     assert_eq!(recognize_coupled(rows, &bounds), None);
 }
+
+/// At the envelope's MPC point (hover) `M` does not couple the three
+/// inputs, so the runtime multiplies three `N x N` blocks. Reference: the
+/// full stage-major `M` of the design; the blocks must hold exactly its
+/// entries (input-major), every entry left out must be an exact zero, and a
+/// coupled matrix must stay one block.
+#[test]
+fn the_kkt_inverse_splits_into_exact_input_blocks() {
+    use gainsched_codegen::design::mpc::admm::input_blocks;
+    let (_, d) = envelope();
+    let t = &d.admm;
+    let (nu, n) = (d.qp.nu, d.qp.horizon);
+    assert_eq!(t.input_blocks, [1, 1, 1]);
+    assert_eq!(t.macs_per_iteration(), 3 * n * n);
+    let blocks = t.kkt_blocks();
+    assert_eq!(blocks.len(), 3 * n * n);
+    let mut zeros = 0;
+    for r in 0..d.qp.nv() {
+        for c in 0..d.qp.nv() {
+            let ((kr, jr), (kc, jc)) = ((r / nu, r % nu), (c / nu, c % nu));
+            let m = t.kkt_inverse[(r, c)];
+            if jr == jc {
+                // block jr (side n), row kr in the panel of four rows that
+                // starts at 4 (kr / 4), stored column by column
+                let (p0, q) = (4 * (kr / 4), kr % 4);
+                let rows = 4.min(n - p0);
+                let at = jr * n * n + p0 * n + kc * rows + q;
+                assert_eq!(blocks[at].to_bits(), m.to_bits(), "({r}, {c})");
+            } else {
+                assert_eq!(m, 0.0, "M({r}, {c}) couples inputs {jr} and {jc}");
+                zeros += 1;
+            }
+        }
+    }
+    assert_eq!(zeros, 6 * n * n);
+    // the gains' rows in input-major order
+    let rows = t.input_major_rows(&t.state_gain);
+    assert_eq!(rows[(2 * n + 3, 5)], t.state_gain[(3 * nu + 2, 5)]);
+    // one coupling entry (either side) merges the inputs it joins, and
+    // blocks stay consecutive: coupling inputs 0 and 2 makes one block
+    let mut m = t.kkt_inverse.clone();
+    m[(nu + 1, 2 * nu + 2)] = 1e-300;
+    assert_eq!(input_blocks(&m, nu), [1, 2]);
+    let mut m = t.kkt_inverse.clone();
+    m[(2, 4 * nu)] = -1.0;
+    assert_eq!(input_blocks(&m, nu), [3]);
+}

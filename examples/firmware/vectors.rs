@@ -303,6 +303,9 @@ pub fn tables_digest() -> u32 {
             h.floats(&[p.constant, p.inv_weight]);
         }
     }
+    for b in m.input_blocks {
+        h.word(u32::from(*b));
+    }
     h.floats(m.kkt_inverse);
     h.floats(m.state_gain);
     h.floats(m.unconstrained_gain);

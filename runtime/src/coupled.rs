@@ -116,9 +116,154 @@ impl<T: Scalar, const NU: usize> CoupledBox<'_, T, NU> {
         }
         moved
     }
+
+    /// [`CoupledBox::project`] of every stage of `v` into `out`, both stored
+    /// input-major (`v[j n + k]` is input `j` at stage `k`, as the MPC's
+    /// tables store them); returns `true` when it moved any stage. Stages
+    /// are taken eight at a time, each operation applied to all of them
+    /// in a row (a vector unit does them at once; the tables are read once
+    /// per group), the rest one by one; every stage gets the same operations
+    /// in the same order as [`CoupledBox::project`], so the same bits. Does
+    /// nothing (and returns `false`) when `v` or `out` is shorter than
+    /// `NU n`.
+    #[inline(never)]
+    pub fn project_stages(&self, v: &[T], out: &mut [T], n: usize) -> bool {
+        let Some(len) = n.checked_mul(NU) else {
+            return false;
+        };
+        if v.len() < len || out.len() < len {
+            return false;
+        }
+        let mut moved = false;
+        let mut k = 0;
+        while GROUPS && k + LANES <= n {
+            moved |= self.project_lanes(v, out, n, k);
+            k += LANES;
+        }
+        while k < n {
+            let mut vk = [T::ZERO; NU];
+            for (j, x) in vk.iter_mut().enumerate() {
+                if let Some(y) = v.get(j * n + k) {
+                    *x = *y;
+                }
+            }
+            let mut zk = [T::ZERO; NU];
+            moved |= self.project(&vk, &mut zk);
+            for (j, z) in zk.iter().enumerate() {
+                if let Some(o) = out.get_mut(j * n + k) {
+                    *o = *z;
+                }
+            }
+            k += 1;
+        }
+        moved
+    }
+
+    /// Stages `k .. k + LANES` of [`CoupledBox::project_stages`] (the
+    /// caller checked the lengths).
+    #[inline(always)]
+    fn project_lanes(&self, v: &[T], out: &mut [T], n: usize, k: usize) -> bool {
+        type Lanes<T> = [T; LANES];
+        let column = |j: usize| -> Lanes<T> {
+            match v
+                .get(j * n + k..j * n + k + LANES)
+                .map(<&Lanes<T>>::try_from)
+            {
+                Some(Ok(c)) => *c,
+                _ => [T::ZERO; LANES],
+            }
+        };
+        let mut vv = [[T::ZERO; LANES]; NU];
+        let mut p = [[T::ZERO; LANES]; NU];
+        let mut ap = [[T::ZERO; LANES]; NU];
+        for (j, ((vj, pj), apj)) in vv.iter_mut().zip(&mut p).zip(&mut ap).enumerate() {
+            *vj = column(j);
+            let (r, m, a) = (
+                self.reflected.get(j).copied().unwrap_or(false),
+                self.centre.get(j).copied().unwrap_or(T::ZERO),
+                self.weight.get(j).copied().unwrap_or(T::ZERO),
+            );
+            // branches per input, not per stage: the lane loops have none
+            if r {
+                for (pl, vl) in pj.iter_mut().zip(vj.iter()) {
+                    *pl = (*vl - m).abs();
+                }
+            } else {
+                *pj = *vj;
+            }
+            for (al, pl) in apj.iter_mut().zip(pj.iter()) {
+                *al = a * *pl;
+            }
+        }
+        let mut lambda = [T::ZERO; LANES];
+        for piece in self.pieces {
+            let mut s = [piece.constant; LANES];
+            for (j, apj) in ap.iter().enumerate() {
+                if piece.mask >> j & 1 == 1 {
+                    for (sl, x) in s.iter_mut().zip(apj) {
+                        *sl += *x;
+                    }
+                }
+            }
+            for (lam, sl) in lambda.iter_mut().zip(&s) {
+                let root = *sl * piece.inv_weight;
+                *lam = if root > *lam { root } else { *lam };
+            }
+        }
+        let mut moved = [false; LANES];
+        for (ml, lam) in moved.iter_mut().zip(&lambda) {
+            *ml = *lam > T::ZERO;
+        }
+        for (j, (vj, pj)) in vv.iter().zip(&p).enumerate() {
+            let (r, m, l, a) = (
+                self.reflected.get(j).copied().unwrap_or(false),
+                self.centre.get(j).copied().unwrap_or(T::ZERO),
+                self.lower.get(j).copied().unwrap_or(T::ZERO),
+                self.weight.get(j).copied().unwrap_or(T::ZERO),
+            );
+            let mut y = [T::ZERO; LANES];
+            for (((yl, pl), lam), ml) in y.iter_mut().zip(pj).zip(&lambda).zip(moved.iter_mut()) {
+                let free = *pl - *lam * a;
+                let below = free < l;
+                *yl = if below { l } else { free };
+                *ml |= below & (*pl < l);
+            }
+            let Some(Ok(o)) = out
+                .get_mut(j * n + k..j * n + k + LANES)
+                .map(<&mut Lanes<T>>::try_from)
+            else {
+                continue;
+            };
+            if r {
+                for ((ol, vl), yl) in o.iter_mut().zip(vj).zip(&y) {
+                    *ol = if *vl < m { m - *yl } else { m + *yl };
+                }
+            } else {
+                *o = y;
+            }
+        }
+        moved.iter().any(|m| *m)
+    }
 }
 
+/// Stages per group of [`CoupledBox::project_stages`].
+const LANES: usize = 8;
+
+/// Whether [`CoupledBox::project_stages`] takes stages in groups: on targets
+/// with a vector unit the group's operations run as vector instructions; on
+/// the others (the Cortex-M4F's FPU is scalar) the group's code is only
+/// larger (3.4 KB of flash against the loop of one stage) for few saved
+/// instructions. The results are the same bits either way.
+const GROUPS: bool = cfg!(any(
+    target_arch = "x86_64",
+    target_arch = "x86",
+    target_arch = "aarch64",
+    target_arch = "wasm32"
+));
+
+// Test code: indexing and panics are how a failed check reports.
 #[cfg(test)]
+#[allow(clippy::indexing_slicing, clippy::panic)]
 mod tests {
     use super::*;
     use crate::constraints::InputConstraints;
@@ -202,6 +347,63 @@ mod tests {
             moved > 1000 && inside > 1000,
             "moved {moved}, inside {inside}"
         );
+    }
+
+    /// Reference: `project` itself, stage by stage; the grouped form must
+    /// give the same bits and the same moved flag for every horizon (groups
+    /// of `LANES` and the single stages after them).
+    #[test]
+    fn all_stages_at_once_give_the_bits_of_one_at_a_time() {
+        let mut pieces = [Piece {
+            mask: 0,
+            constant: 0.0,
+            inv_weight: 0.0,
+        }; 7];
+        let (_, fast) = robofly(&mut pieces);
+        let mut state = 0x9e37_u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut flags = [0usize; 2];
+        for n in 0..=2 * LANES + 3 {
+            for sample in 0..50 {
+                // even samples inside the set (A in [0, 80], |dA|, |Vo| <= 80),
+                // odd ones mostly outside
+                let mut v = [0.0; 3 * (2 * LANES + 3)];
+                for (i, x) in v.iter_mut().take(3 * n).enumerate() {
+                    *x = match (sample % 2, i < n) {
+                        (0, true) => 80.0 * next().abs(),
+                        (0, false) => 80.0 * next(),
+                        _ => 300.0 * next(),
+                    };
+                }
+                let mut out = [f64::NAN; 3 * (2 * LANES + 3)];
+                let moved = fast.project_stages(&v[..3 * n], &mut out[..3 * n], n);
+                let mut any = false;
+                for k in 0..n {
+                    let vk = [v[k], v[n + k], v[2 * n + k]];
+                    let mut zk = [0.0; 3];
+                    any |= fast.project(&vk, &mut zk);
+                    let got = [out[k], out[n + k], out[2 * n + k]];
+                    assert_eq!(
+                        got.map(f64::to_bits),
+                        zk.map(f64::to_bits),
+                        "n {n}, stage {k}"
+                    );
+                }
+                assert_eq!(moved, any, "n {n}");
+                flags[usize::from(moved)] += 1;
+            }
+        }
+        assert!(flags[0] > 50 && flags[1] > 50, "{flags:?}");
+        // too short: nothing written
+        let mut out = [7.0; 5];
+        assert!(!fast.project_stages(&[1e9; 6], &mut out, 2));
+        assert_eq!(out, [7.0; 5]);
+        assert!(!fast.project_stages(&[], &mut [], usize::MAX));
     }
 
     #[test]

@@ -65,5 +65,6 @@ pub use status::Status;
 pub use validate::ScheduleError;
 
 /// Version of the table format emitted by `gainsched-codegen`; generated
-/// modules assert at compile time that it equals theirs.
-pub const FORMAT_VERSION: u32 = 1;
+/// modules assert at compile time that it equals theirs. Format 2: the MPC's
+/// tables are input-major and `M` is stored as its diagonal blocks.
+pub const FORMAT_VERSION: u32 = 2;

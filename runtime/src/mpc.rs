@@ -38,9 +38,19 @@
 //! `z0 = P(v_u)` (`b0` = [`AdmmSettings::start`]; exact at once when no limit
 //! binds). Warm: the previous `t` shifted by one stage (the last repeated).
 //!
+//! # Storage order and blocks
+//! The tables and the workspace hold the variables input-major: entry
+//! `j N + k` is input `j` at stage `k` (the rows of [`Mpc::state_gain`] and
+//! [`Mpc::unconstrained_gain`] likewise). Inputs that `M` does not couple
+//! form separate diagonal blocks ([`Mpc::input_blocks`]): at a hover point
+//! the RoboFly's three inputs are three blocks of `N x N`, a third of the
+//! products of a full `M` (the others are exact zeros, so leaving them out
+//! changes nothing but the order of the additions).
+//!
 //! # Cost and determinism
 //! Every call runs exactly [`AdmmSettings::iterations`] iterations in a fixed
-//! order: per iteration `NV^2` multiply-adds, `4 NV` element operations and
+//! order: per iteration `sum_b (n_b N)^2` multiply-adds (`n_b` inputs in
+//! block `b`; `NV^2` for a single block), `4 NV` element operations and
 //! `N` stage projections; `2 NV NX` multiply-adds once per call. With
 //! [`Mpc::coupled`] (the generator recognized the limits as lower bounds plus
 //! one coupled row, as the RoboFly's are) a stage projection is the
@@ -115,13 +125,21 @@ pub struct Mpc<'a, T, const NX: usize, const NU: usize, const NC: usize> {
     /// The same set in the closed form of [`CoupledBox`], when the generator
     /// recognized it (and checked it against `scaled_limits`).
     pub coupled: Option<CoupledBox<'a, T, NU>>,
-    /// `M = rho (H + rho I)^-1` in the scaled coordinates, `NV x NV`,
-    /// row-major, stage-major order.
+    /// The inputs in each diagonal block of `M`, in input order (they sum to
+    /// `NU`, none is 0): block `b` couples its `n_b` consecutive inputs at
+    /// every stage, and `M` has no entry between blocks.
+    pub input_blocks: &'a [u8],
+    /// `M = rho (H + rho I)^-1` in the scaled coordinates, input-major: its
+    /// diagonal blocks one after another, block `b` (side `s = n_b N`) as
+    /// panels of four rows (the last one the remaining `s mod 4`), each
+    /// panel column by column (`s^2` entries per block).
     pub kkt_inverse: &'a [T],
-    /// `-(H + rho I)^-1 F`, `NV x NX`, row-major: `w = state_gain (x - x_ref)`.
+    /// `-(H + rho I)^-1 F`, `NV x NX`, row-major, rows input-major:
+    /// `w = state_gain (x - x_ref)`.
     pub state_gain: &'a [T],
-    /// `-H^-1 F`, `NV x NX`, row-major: the unconstrained optimum
-    /// `v_u = unconstrained_gain (x - x_ref)`, where a cold start begins.
+    /// `-H^-1 F`, `NV x NX`, row-major, rows input-major: the unconstrained
+    /// optimum `v_u = unconstrained_gain (x - x_ref)`, where a cold start
+    /// begins.
     pub unconstrained_gain: &'a [T],
     /// The parameters.
     pub settings: AdmmSettings<T>,
@@ -238,7 +256,8 @@ impl<T, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX, NU, NC
 
     /// `true` when the format version matches, `NX`, `NU`, `NC` are all
     /// positive (an MPC without limits is the LQR) and the table lengths fit
-    /// the horizon: `kkt_inverse` is `NV x NV`, the two gains `NV x NX`. A
+    /// the horizon: the blocks of `input_blocks` cover the `NU` inputs,
+    /// `kkt_inverse` holds their squares, the two gains are `NV x NX`. A
     /// `const fn`, so generated code asserts it at compile time.
     #[must_use]
     pub const fn layout_ok(&self) -> bool {
@@ -248,14 +267,27 @@ impl<T, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX, NU, NC
         let Some((nv, _)) = self.dims() else {
             return false;
         };
-        match (nv.checked_mul(nv), nv.checked_mul(NX)) {
-            (Some(m), Some(f)) => {
-                self.kkt_inverse.len() == m
-                    && self.state_gain.len() == f
-                    && self.unconstrained_gain.len() == f
+        let (Some(m), Some(f)) = (nv.checked_mul(nv), nv.checked_mul(NX)) else {
+            return false;
+        };
+        // every n_b N <= NV, so the sum of the squares is at most NV^2
+        let (mut inputs, mut entries) = (0usize, 0usize);
+        let mut rest = self.input_blocks;
+        while let [n_b, tail @ ..] = rest {
+            let n_b = *n_b as usize;
+            if n_b == 0 || inputs + n_b > NU {
+                return false;
             }
-            _ => false,
+            inputs += n_b;
+            let side = n_b * self.horizon;
+            entries += side * side;
+            rest = tail;
         }
+        inputs == NU
+            && entries <= m
+            && self.kkt_inverse.len() == entries
+            && self.state_gain.len() == f
+            && self.unconstrained_gain.len() == f
     }
 }
 
@@ -347,7 +379,7 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
         let s = &self.settings;
         let mut inexact = false;
         if *p.warm {
-            shift(p.t, NU);
+            shift_stages(p.t, self.horizon);
         } else {
             // t = z0 + b0 (v_u - z0) with z0 = P(v_u), written as
             // v_u + (b0 - 1)(v_u - z0): exactly v_u where no limit binds
@@ -372,14 +404,8 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
                 *ri = (*zi + *zi) - th;
                 *pi = th;
             }
-            // v~ = M r + w
-            for ((vi, row), wi) in
-                p.vt.iter_mut()
-                    .zip(self.kkt_inverse.chunks_exact(nv))
-                    .zip(p.w.iter())
-            {
-                *vi = *wi + dot8(row, p.r);
-            }
+            // v~ = M r + w, block by block
+            self.kkt_product(p.r, p.w, p.vt);
             // t_prev = t, t = t^ + alpha (v~ - z)
             for (((ti, pi), vi), zi) in
                 p.t.iter_mut()
@@ -445,9 +471,8 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
         if !*p.warm || k >= self.horizon {
             return None;
         }
-        let t_k = p.t.chunks_exact(NU).nth(k)?;
-        let t_k = <&[T; NU]>::try_from(t_k).ok()?;
-        let (z, _, _) = self.project_stage(t_k);
+        let t_k = self.stage(p.t, k)?;
+        let (z, _, _) = self.project_stage(&t_k);
         let mut out = self.u_trim;
         for ((o, zj), dj) in out.iter_mut().zip(z.iter()).zip(self.input_scale.iter()) {
             *o += *dj * *zj;
@@ -480,40 +505,72 @@ impl<T: Scalar, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX
         }
     }
 
-    /// `P` of every stage of `v` into `z`; (any moved, any inexact).
+    /// `P` of every stage of `v` into `z` (input-major); (any moved, any
+    /// inexact).
     fn project_stages(&self, v: &[T], z: &mut [T]) -> (bool, bool) {
-        let (mut moved, mut inexact) = (false, false);
+        let n = self.horizon;
         if let Some(c) = &self.coupled {
-            // the closed form straight into `z`, inlined in this loop (the
-            // same operations as `project_stage`, without its copies)
-            for (v_k, z_k) in v.chunks_exact(NU).zip(z.chunks_exact_mut(NU)) {
-                if let (Ok(v_k), Ok(z_k)) =
-                    (<&[T; NU]>::try_from(v_k), <&mut [T; NU]>::try_from(z_k))
-                {
-                    moved |= c.project(v_k, z_k);
-                }
-            }
-            return (moved, inexact);
+            return (c.project_stages(v, z, n), false);
         }
-        for (v_k, z_k) in v.chunks_exact(NU).zip(z.chunks_exact_mut(NU)) {
-            let (Ok(v_k), Ok(z_k)) = (<&[T; NU]>::try_from(v_k), <&mut [T; NU]>::try_from(z_k))
-            else {
+        let (mut moved, mut inexact) = (false, false);
+        for k in 0..n {
+            let Some(v_k) = self.stage(v, k) else {
                 continue;
             };
-            let (p, m, i) = self.project_stage(v_k);
-            *z_k = p;
+            let (p, m, i) = self.project_stage(&v_k);
+            for (j, pj) in p.iter().enumerate() {
+                if let Some(zj) = z.get_mut(j * n + k) {
+                    *zj = *pj;
+                }
+            }
             moved |= m;
             inexact |= i;
         }
         (moved, inexact)
     }
 
+    /// Stage `k` of the input-major `v` (`None` past the horizon or the
+    /// end of `v`).
+    fn stage(&self, v: &[T], k: usize) -> Option<[T; NU]> {
+        if k >= self.horizon {
+            return None;
+        }
+        let mut out = [T::ZERO; NU];
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = *v.get(j.checked_mul(self.horizon)?.checked_add(k)?)?;
+        }
+        Some(out)
+    }
+
+    /// `vt = M r + w` over the diagonal blocks of `M` (the layout was
+    /// checked: a block that does not fit ends the product).
+    fn kkt_product(&self, r: &[T], w: &[T], vt: &mut [T]) {
+        let mut m = self.kkt_inverse;
+        let mut at = 0usize;
+        for n_b in self.input_blocks {
+            let side = usize::from(*n_b) * self.horizon;
+            let (Some(end), Some(area)) = (at.checked_add(side), side.checked_mul(side)) else {
+                return;
+            };
+            let (Some((block, rest)), Some(rb), Some(wb), Some(vb)) = (
+                m.split_at_checked(area),
+                r.get(at..end),
+                w.get(at..end),
+                vt.get_mut(at..end),
+            ) else {
+                return;
+            };
+            panel_product(block, rb, wb, vb);
+            (m, at) = (rest, end);
+        }
+    }
+
     /// `D P(t_0)`, whether `P` moved `t_0`, whether it was inexact.
     fn first_input(&self, t: &[T]) -> ([T; NU], bool, bool) {
-        let Some(Ok(t0)) = t.get(..NU).map(<&[T; NU]>::try_from) else {
+        let Some(t0) = self.stage(t, 0) else {
             return ([T::ZERO; NU], false, false);
         };
-        let (z, moved, inexact) = self.project_stage(t0);
+        let (z, moved, inexact) = self.project_stage(&t0);
         let mut du = [T::ZERO; NU];
         for ((d, zj), dj) in du.iter_mut().zip(z.iter()).zip(self.input_scale.iter()) {
             *d = *dj * *zj;
@@ -537,53 +594,126 @@ fn mat_vec<T: Scalar>(g: &[T], x: &[T], out: &mut [T]) {
     }
 }
 
-/// `sum_j a_j b_j` over the common length, in eight interleaved partial sums
-/// (lane `l` takes `j = l mod 8`) added pairwise at the end: a fixed order,
-/// so the same bits on every target, and eight independent chains instead
-/// of one, which keeps a pipelined FPU (or a vector unit) busy.
-fn dot8<T: Scalar>(a: &[T], b: &[T]) -> T {
-    let mut acc = [T::ZERO; 8];
-    let (mut ca, mut cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    for (x, y) in (&mut ca).zip(&mut cb) {
-        for ((s, xi), yi) in acc.iter_mut().zip(x).zip(y) {
-            *s += *xi * *yi;
+/// Rows per panel of [`Mpc::kkt_inverse`]'s blocks.
+const PANEL: usize = 4;
+
+/// `vt = w + B r` for one square block `B` of side `s = r.len()`, stored in
+/// panels of [`PANEL`] rows (the last one the remaining `s mod PANEL` rows),
+/// each panel column by column: row `i` is `w_i + (sum_c B_ic r_c)`, the sum
+/// taken in column order from zero. Four rows advance together, so one
+/// load of `r_c` serves four multiply-adds and the four running sums stay in
+/// registers (or one vector register); every row gets the same operations
+/// in the same order on every target, so the same bits.
+///
+/// Not inlined on bare-metal targets (`target_os = "none"`): with the
+/// tables' sizes known (a `static` under LTO) the loops of every block were
+/// unrolled in full there: 8 KB more flash on the Cortex-M4F, and the
+/// firmware image no longer fit its 64 KB. On the host, inlining saves 18 %
+/// of the instructions of an MPC solve (callgrind, RoboFly at N = 10).
+/// Inlining changes no operation, so no bit of the result.
+#[cfg_attr(target_os = "none", inline(never))]
+fn panel_product<T: Scalar>(block: &[T], r: &[T], w: &[T], vt: &mut [T]) {
+    let side = r.len();
+    let mut rest = block;
+    let mut row = 0;
+    while row < side {
+        let k = PANEL.min(side - row);
+        let (Some((panel, tail)), Some(out), Some(w_p)) = (
+            rest.split_at_checked(k * side),
+            vt.get_mut(row..row + k),
+            w.get(row..row + k),
+        ) else {
+            return;
+        };
+        let mut acc = [T::ZERO; PANEL];
+        if k == PANEL {
+            for (col, rc) in panel.chunks_exact(PANEL).zip(r) {
+                for (a, m) in acc.iter_mut().zip(col) {
+                    *a += *m * *rc;
+                }
+            }
+        } else {
+            for (col, rc) in panel.chunks_exact(k).zip(r) {
+                for (a, m) in acc.iter_mut().zip(col) {
+                    *a += *m * *rc;
+                }
+            }
         }
-    }
-    for ((s, xi), yi) in acc.iter_mut().zip(ca.remainder()).zip(cb.remainder()) {
-        *s += *xi * *yi;
-    }
-    let [a0, a1, a2, a3, a4, a5, a6, a7] = acc;
-    ((a0 + a4) + (a1 + a5)) + ((a2 + a6) + (a3 + a7))
-}
-
-/// Shifts `a` left by one stage of `width` entries; the last stage keeps its
-/// values (the tail of the previous plan is the best guess for the new one).
-fn shift<T: Copy>(a: &mut [T], width: usize) {
-    if width < a.len() {
-        a.copy_within(width.., 0);
+        for ((o, wi), a) in out.iter_mut().zip(w_p).zip(acc) {
+            *o = *wi + a;
+        }
+        rest = tail;
+        row += k;
     }
 }
 
+/// Shifts the input-major `a` (`n` stages per input) left by one stage; the
+/// last stage keeps its values (the tail of the previous plan is the best
+/// guess for the new one).
+fn shift_stages<T: Copy>(a: &mut [T], n: usize) {
+    if n < 2 {
+        return;
+    }
+    for input in a.chunks_exact_mut(n) {
+        input.copy_within(1.., 0);
+    }
+}
+
+// Test code: indexing and panics are how a failed check reports.
 #[cfg(test)]
+#[allow(clippy::indexing_slicing, clippy::panic)]
 mod tests {
     use super::*;
 
+    /// Reference: the matrix-vector product written out, with the panel
+    /// layout of the docs (small integers, so exact in any order), for
+    /// sides with and without a short last panel.
     #[test]
-    fn dot8_is_the_dot_product() {
-        let a: [f64; 13] = core::array::from_fn(|i| i as f64 + 1.0);
-        let b: [f64; 13] = core::array::from_fn(|i| 2.0 - i as f64);
-        let want: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
-        assert_eq!(dot8(&a, &b), want); // small integers: exact in any order
-        assert_eq!(dot8::<f32>(&[], &[]), 0.0);
+    fn the_panel_product_is_the_matrix_product() {
+        for side in [1usize, 3, 4, 5, 8, 10] {
+            let b = |i: usize, c: usize| (i * 7 + c * 3) as f64 % 11.0 - 5.0;
+            let mut block = [0.0f64; 100];
+            let mut at = 0;
+            let mut p0 = 0;
+            while p0 < side {
+                let k = PANEL.min(side - p0);
+                for c in 0..side {
+                    for q in 0..k {
+                        block[at] = b(p0 + q, c);
+                        at += 1;
+                    }
+                }
+                p0 += k;
+            }
+            let r: [f64; 10] = core::array::from_fn(|c| c as f64 - 4.0);
+            let w: [f64; 10] = core::array::from_fn(|i| 0.5 * i as f64);
+            let mut vt = [f64::NAN; 10];
+            panel_product(&block[..at], &r[..side], &w[..side], &mut vt[..side]);
+            for i in 0..side {
+                let want = w[i] + (0..side).map(|c| b(i, c) * r[c]).sum::<f64>();
+                assert_eq!(vt[i], want, "side {side}, row {i}");
+            }
+            if side == 10 {
+                // a block holding only its first panel: the rows of the
+                // missing panels are left alone
+                let mut short = [f64::NAN; 10];
+                panel_product(&block[..4 * side], &r, &w, &mut short);
+                assert_eq!(short[..4], vt[..4]);
+                assert!(short[4..].iter().all(|x| x.is_nan()));
+            }
+        }
     }
 
     #[test]
     fn shift_moves_stages_and_keeps_the_last() {
+        // two inputs, three stages, input-major
         let mut a = [1, 2, 3, 4, 5, 6];
-        shift(&mut a, 2);
-        assert_eq!(a, [3, 4, 5, 6, 5, 6]);
+        shift_stages(&mut a, 3);
+        assert_eq!(a, [2, 3, 3, 5, 6, 6]);
         let mut b = [1, 2];
-        shift(&mut b, 2);
+        shift_stages(&mut b, 1);
+        assert_eq!(b, [1, 2]);
+        shift_stages(&mut b, 0);
         assert_eq!(b, [1, 2]);
     }
 }

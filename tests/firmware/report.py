@@ -209,10 +209,15 @@ def main():
     stack = run0["stack"]
     need = run0["stack-need"]
     dims = run0["mpc-dims"]
-    nv, nz, nu, nx, iters = (dims[k] for k in ("nv", "nz", "nu", "nx", "iterations"))
-    # Douglas-Rachford: M (2z - t^) per iteration, the two state gains once;
-    # the N stage projections per iteration are not multiply-adds
-    macs_iter = nv * nv
+    keys = ("nv", "nz", "nu", "nx", "iterations", "kkt")
+    missing = [k for k in keys if k not in dims]
+    if missing:
+        fail(f"{path0}: the `mpc-dims` line has no {', '.join(missing)}")
+    nv, nz, nu, nx, iters, kkt = (dims[k] for k in keys)
+    # Douglas-Rachford: M (2z - t^) per iteration over M's diagonal blocks
+    # (kkt entries), the two state gains once; the N stage projections per
+    # iteration are not multiply-adds
+    macs_iter = kkt
     macs = iters * macs_iter + 2 * nv * nx
 
     kb = lambda b: f"{b / 1024:.1f} KB"

@@ -185,10 +185,11 @@ fn stack_needs<O: Write>(out: &mut O, v: &Vector) -> fmt::Result {
 fn mpc_dims<O: Write>(out: &mut O) -> fmt::Result {
     writeln!(
         out,
-        "mpc-dims nv={} nz={} nu={NU} nx={NX} iterations={}",
+        "mpc-dims nv={} nz={} nu={NU} nx={NX} iterations={} kkt={}",
         schedule::MPC_NV,
         schedule::MPC_NZ,
-        schedule::MPC.settings.iterations
+        schedule::MPC.settings.iterations,
+        schedule::MPC_KKT_LEN
     )
 }
 

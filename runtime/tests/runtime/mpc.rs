@@ -132,8 +132,25 @@ impl<const NX: usize, const NU: usize, const NC: usize> Qp<NX, NU, NC> {
         v.chunks(NU).map(input).collect()
     }
 
+    /// Stage-major index (this file's order, `k NU + j`) of the runtime's
+    /// input-major entry `p = j N + k`.
+    fn stage_major(&self, p: usize) -> usize {
+        (p % self.horizon) * NU + p / self.horizon
+    }
+
+    /// The stage-major vector of the runtime's input-major `v`.
+    fn stage_major_vec(&self, v: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; v.len()];
+        for (p, x) in v.iter().enumerate() {
+            out[self.stage_major(p)] = *x;
+        }
+        out
+    }
+
     /// The runtime tables, rounded by `conv`: `M = rho (H + rho I)^-1` by
-    /// inversion, `-(H + rho I)^-1 F` and `-H^-1 F`.
+    /// inversion, `-(H + rho I)^-1 F` and `-H^-1 F`, reordered input-major
+    /// (`M` as one block: the runtime's split into blocks is tested with the
+    /// generator's tables).
     fn table<T: Copy + 'static>(
         &self,
         iterations: u32,
@@ -142,8 +159,21 @@ impl<const NX: usize, const NU: usize, const NC: usize> Qp<NX, NU, NC> {
         let (nv, eye) = (self.nv(), identity(self.nv()));
         let kkt = mat(nv, nv, |r, s| self.hess[r][s] + self.rho * eye[r][s]);
         let m = gauss(kkt, identity(nv)).expect("regular KKT matrix");
-        let rm = mat(nv, nv, |r, s| self.rho * m[r][s]);
+        let rm = mat(nv, nv, |r, s| {
+            self.rho * m[self.stage_major(r)][self.stage_major(s)]
+        });
         let h_inv = gauss(self.hess.clone(), identity(nv)).expect("regular Hessian");
+        let rows = |a: Mat| (0..nv).map(|p| a[self.stage_major(p)].clone()).collect();
+        // one block of side nv, as panels of four rows, each column by column
+        let panels = |a: &Mat| -> Mat {
+            let mut out = Vec::new();
+            for p0 in (0..nv).step_by(4) {
+                let k = 4.min(nv - p0);
+                let panel = &a[p0..p0 + k];
+                out.extend((0..nv).map(|c| panel.iter().map(|row| row[c]).collect::<Vec<_>>()));
+            }
+            out
+        };
         let flat = |a: &Mat| leak(a.iter().flatten().map(|x| conv(*x)).collect());
         Mpc {
             format_version: FORMAT_VERSION,
@@ -160,9 +190,10 @@ impl<const NX: usize, const NU: usize, const NC: usize> Qp<NX, NU, NC> {
                 h: self.bounds().map(&conv),
             },
             coupled: None,
-            kkt_inverse: flat(&rm),
-            state_gain: flat(&neg_mul(&m, &self.lin)),
-            unconstrained_gain: flat(&neg_mul(&h_inv, &self.lin)),
+            input_blocks: leak(vec![NU as u8]),
+            kkt_inverse: flat(&panels(&rm)),
+            state_gain: flat(&rows(neg_mul(&m, &self.lin))),
+            unconstrained_gain: flat(&rows(neg_mul(&h_inv, &self.lin))),
             settings: AdmmSettings {
                 rho: conv(self.rho),
                 alpha: conv(1.6),
@@ -462,6 +493,7 @@ fn far_limits_give_the_unconstrained_optimum_at_once() {
             let dx: [f64; 3] = from_fn(|i| x[i] - x_ref[i]);
             let gain = t64.unconstrained_gain.chunks(3);
             let v: Vec<f64> = gain.map(|g| dot(g, &dx)).collect();
+            let v = qp.stage_major_vec(&v);
             let mut ws = AdmmWorkspace::<f64, 8>::new();
             let (r, u) = run(&t64, &x, &x_ref, &mut ws);
             assert_eq!(r, solved(Status::EMPTY, iterations), "LIMITED is not set");
@@ -475,7 +507,8 @@ fn far_limits_give_the_unconstrained_optimum_at_once() {
             let (r, u) = run(&t32, &x, &x_ref, &mut Ws4::new());
             assert_eq!(r.status, Status::EMPTY);
             let want: [f32; 2] = from_fn(|j| {
-                let g = &t32.unconstrained_gain[3 * j..3 * j + 3];
+                let row = 3 * j * qp.horizon; // input j, stage 0
+                let g = &t32.unconstrained_gain[row..row + 3];
                 let v = (0..3).fold(0.0f32, |a, i| a + g[i] * (x[i] - x_ref[i]));
                 t32.u_trim[j] + t32.input_scale[j] * v
             });
@@ -580,6 +613,12 @@ fn inconsistent_tables_and_memory_are_invalid() {
         with(&|t| t.kkt_inverse = &good.kkt_inverse[1..]),
         with(&|t| t.state_gain = &good.state_gain[1..]),
         with(&|t| t.unconstrained_gain = &[]),
+        // blocks that do not cover the inputs, or not M's length
+        with(&|t| t.input_blocks = &[]),
+        with(&|t| t.input_blocks = &[1]),
+        with(&|t| t.input_blocks = &[0, 2]),
+        with(&|t| t.input_blocks = &[2, 1]),
+        with(&|t| t.input_blocks = &[1, 1]),
     ];
     for t in &bad_layout {
         assert!(!t.layout_ok());
@@ -660,16 +699,18 @@ fn zero_iterations_project_the_start() {
             assert_eq!(new[3], old[3], "the last stage kept");
         } else {
             let g = &t.unconstrained_gain;
-            let v: [f32; 2] = from_fn(|i| (0..3).fold(0.0, |a, j| a + g[3 * i + j] * x2[j]));
+            let n = t.horizon; // input i at stage 0 is row i n
+            let v: [f32; 2] = from_fn(|i| (0..3).fold(0.0, |a, j| a + g[3 * i * n + j] * x2[j]));
             let mut pv = [0.0f32; 2];
             t.scaled_limits.project(&v, &[0.0; 2], &mut pv);
             assert_eq!(new[0], from_fn(|j| t.u_trim[j] + t.input_scale[j] * pv[j]));
-            assert_eq!(mem.0[0][..2], v, "cold: t = the unconstrained optimum");
+            let t_0 = [mem.0[0][0], mem.0[0][n]];
+            assert_eq!(t_0, v, "cold: t = the unconstrained optimum");
         }
         let mut p = [0.0f32; 2];
         let projected = t.constraints.project(&new[0], &t.u_trim, &mut p).iterations > 0;
         assert_eq!(u, p, "the projection of the start");
-        let t0 = [mem.0[0][0], mem.0[0][1]];
+        let t0 = [mem.0[0][0], mem.0[0][t.horizon]];
         let mut pt = [0.0f32; 2];
         let y_pos = t.scaled_limits.project(&t0, &[0.0; 2], &mut pt).iterations > 0;
         assert_eq!(r.status.contains(Status::LIMITED), y_pos || projected);
@@ -760,6 +801,7 @@ fn tables_without_rows_are_invalid_not_a_panic() {
         input_scale: [1.0],
         scaled_limits: InputConstraints { g: [], h: [] },
         coupled: None,
+        input_blocks: &[1],
         kkt_inverse: &[1.0],
         state_gain: &[-1.0],
         unconstrained_gain: &[-1.0],

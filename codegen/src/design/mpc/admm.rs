@@ -24,8 +24,13 @@ pub struct AdmmTables {
     pub stage_bounds: Vec<f64>,
     /// The same stage set in closed form, when it has that structure.
     pub coupled: Option<Coupled>,
-    /// `M = rho (H~ + rho I)^-1`, `N nu x N nu`, symmetric.
+    /// `M = rho (H~ + rho I)^-1`, `N nu x N nu`, symmetric (stage-major, as
+    /// the QP; the runtime's tables are input-major, see
+    /// [`AdmmTables::kkt_blocks`]).
     pub kkt_inverse: Mat<f64>,
+    /// The inputs in each diagonal block of `M` (consecutive inputs; `M` has
+    /// exact zeros between blocks): see [`input_blocks`].
+    pub input_blocks: Vec<usize>,
     /// `-(H~ + rho I)^-1 F~`, `N nu x nx`.
     pub state_gain: Mat<f64>,
     /// `-H~^-1 F~`, `N nu x nx`: the unconstrained optimum (cold start).
@@ -362,12 +367,14 @@ pub fn tables(
         });
     }
     let coupled = recognize_coupled(&stage_rows, &stage_bounds);
+    let input_blocks = input_blocks(&kkt_inverse, nu);
     Ok(AdmmTables {
         input_scale: d,
         stage_rows,
         stage_bounds,
         coupled,
         kkt_inverse,
+        input_blocks,
         state_gain,
         unconstrained_gain,
         rho,
@@ -376,6 +383,92 @@ pub fn tables(
         start,
         iterations,
     })
+}
+
+/// The finest split of the inputs into consecutive groups that the
+/// stage-major `m` (`N nu x N nu`) does not couple: a split between inputs
+/// `b - 1` and `b` is made when every entry of `m` between an input below
+/// `b` and one at or above it (any stages) is exactly zero. At a hover point
+/// the RoboFly's `M` splits into its three inputs: its `H` does not couple
+/// them, and the inverse of a matrix that is block diagonal under a
+/// permutation keeps the exact zeros (elimination never mixes the blocks).
+pub fn input_blocks(m: &Mat<f64>, nu: usize) -> Vec<usize> {
+    if nu == 0 {
+        return Vec::new();
+    }
+    let mut coupled = vec![vec![false; nu]; nu];
+    for r in 0..m.nrows() {
+        for c in 0..m.ncols() {
+            if m[(r, c)] != 0.0 {
+                coupled[r % nu][c % nu] = true;
+            }
+        }
+    }
+    let mut blocks = Vec::new();
+    let mut start = 0;
+    for b in 1..=nu {
+        let split = b == nu || (0..b).all(|i| (b..nu).all(|j| !coupled[i][j] && !coupled[j][i]));
+        if split {
+            blocks.push(b - start);
+            start = b;
+        }
+    }
+    blocks
+}
+
+/// Rows per panel of the runtime's blocks of `M`.
+pub const PANEL_ROWS: usize = 4;
+
+impl AdmmTables {
+    /// Inputs `nu` and horizon `N` of the tables.
+    fn dims(&self) -> (usize, usize) {
+        let nu = self.input_scale.len();
+        (nu, self.kkt_inverse.nrows().checked_div(nu).unwrap_or(0))
+    }
+
+    /// Stage-major index of input-major entry `p` (`p = j N + k` is input
+    /// `j` at stage `k`, the runtime's order).
+    fn stage_major(&self, p: usize) -> usize {
+        let (nu, n) = self.dims();
+        (p % n) * nu + p / n
+    }
+
+    /// `M`'s diagonal blocks as the runtime stores them (see
+    /// `gainsched_runtime::Mpc::kkt_inverse`): input-major, one block after
+    /// another, each as panels of [`PANEL_ROWS`] rows (the last one the
+    /// remaining rows), each panel column by column.
+    pub fn kkt_blocks(&self) -> Vec<f64> {
+        let (_, n) = self.dims();
+        let mut out = Vec::with_capacity(self.macs_per_iteration());
+        let mut at = 0;
+        for &n_b in &self.input_blocks {
+            let side = n_b * n;
+            let mut p0 = 0;
+            while p0 < side {
+                let k = PANEL_ROWS.min(side - p0);
+                for c in 0..side {
+                    for q in 0..k {
+                        let (row, col) = (at + p0 + q, at + c);
+                        out.push(self.kkt_inverse[(self.stage_major(row), self.stage_major(col))]);
+                    }
+                }
+                p0 += k;
+            }
+            at += side;
+        }
+        out
+    }
+
+    /// The rows of the stage-major `m` (`N nu` rows) in input-major order.
+    pub fn input_major_rows(&self, m: &Mat<f64>) -> Mat<f64> {
+        Mat::from_fn(m.nrows(), m.ncols(), |p, c| m[(self.stage_major(p), c)])
+    }
+
+    /// Multiply-adds of `M`'s product per iteration: `sum_b (n_b N)^2`.
+    pub fn macs_per_iteration(&self) -> usize {
+        let (_, n) = self.dims();
+        self.input_blocks.iter().map(|b| (b * n) * (b * n)).sum()
+    }
 }
 
 /// Conversion from the design's `f64` to a table scalar (round to nearest).
@@ -405,6 +498,7 @@ pub struct OwnedMpc<T, const NX: usize, const NU: usize, const NC: usize> {
     input_scale: [T; NU],
     scaled_limits: InputConstraints<T, NU, NC>,
     coupled: Option<CoupledParts<T, NU>>,
+    input_blocks: Vec<u8>,
     kkt_inverse: Vec<T>,
     state_gain: Vec<T>,
     unconstrained_gain: Vec<T>,
@@ -465,6 +559,7 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
         let arr = |v: &dyn Fn(usize) -> f64| -> [T; NU] { core::array::from_fn(|j| c(v(j))) };
         let nv = qp.nv();
         let padded = |m: &Mat<f64>| {
+            let m = t.input_major_rows(m);
             let mut out = vec![T::ZERO; nv * NX];
             for r in 0..nv {
                 for j in 0..qp.nx {
@@ -473,6 +568,12 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
             }
             out
         };
+        let input_blocks = t
+            .input_blocks
+            .iter()
+            .map(|&b| u8::try_from(b))
+            .collect::<Result<Vec<u8>, _>>()
+            .map_err(|_| MpcError::Settings(format!("{NU} inputs: at most 255 per block")))?;
         Ok(Self {
             x_trim: xt,
             u_trim: arr(&|j| u_trim[j]),
@@ -486,9 +587,8 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
                 weight: arr(&|j| k.weight[j]),
                 pieces: k.pieces_in(),
             }),
-            kkt_inverse: (0..nv * nv)
-                .map(|k| c(t.kkt_inverse[(k / nv, k % nv)]))
-                .collect(),
+            input_blocks,
+            kkt_inverse: t.kkt_blocks().into_iter().map(c).collect(),
             state_gain: padded(&t.state_gain),
             unconstrained_gain: padded(&t.unconstrained_gain),
             settings: AdmmSettings {
@@ -520,6 +620,7 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
                 weight: k.weight,
                 pieces: &k.pieces,
             }),
+            input_blocks: &self.input_blocks,
             kkt_inverse: &self.kkt_inverse,
             state_gain: &self.state_gain,
             unconstrained_gain: &self.unconstrained_gain,
