@@ -10,7 +10,8 @@
 //! Rebuilds the MPC from the spec named in the file at its horizon, solves
 //! every instance cold (fresh workspace: the worst case a fixed iteration
 //! count has to cover), and prints one JSON object: per-solve nanoseconds
-//! (minimum over repeats per instance; median, min and p95 over instances)
+//! (minimum over repeats per instance, the ADMM's in rounds over all
+//! instances; median, min and p95 over instances)
 //! for the ADMM and for Clarabel, and the ADMM's multiply-accumulate count.
 //! For the RoboFly dimensions (10 states, 3 inputs, 6 rows) the ADMM runs on
 //! exactly the fixed-size types a firmware uses.
@@ -33,12 +34,19 @@ fn stats(mut ns: Vec<f64>) -> Value {
     json!({"median": pick(0.5), "min": ns[0], "p95": pick(0.95)})
 }
 
-fn time_min(mut f: impl FnMut()) -> f64 {
-    let mut best = f64::INFINITY;
+/// The minimum over `REPEATS` timings of `f(i)` for every instance `i <
+/// n`, in rounds over all instances: an instance's repeats are spread over
+/// the whole measurement (200 rounds of 200 solves of ~5 us: 200 ms), so a
+/// burst of other work on the machine cannot cover all of them, as it could
+/// when they ran back to back (1 ms per instance).
+fn times_min(n: usize, mut f: impl FnMut(usize)) -> Vec<f64> {
+    let mut best = vec![f64::INFINITY; n];
     for _ in 0..REPEATS {
-        let t = Instant::now();
-        f();
-        best = best.min(t.elapsed().as_nanos() as f64);
+        for (i, b) in best.iter_mut().enumerate() {
+            let t = Instant::now();
+            f(i);
+            *b = b.min(t.elapsed().as_nanos() as f64);
+        }
     }
     best
 }
@@ -51,30 +59,23 @@ fn admm_times(d: &MpcDesign, x0s: &[Vec<f64>]) -> Result<Vec<f64>, String> {
                 .map_err(|e| e.to_string())?;
         let m = owned.mpc();
         let xr: [f32; 10] = core::array::from_fn(|i| d.x_trim[i] as f32);
-        Ok(x0s
+        let xs: Vec<[f32; 10]> = x0s
             .iter()
-            .map(|x0| {
-                let x: [f32; 10] = core::array::from_fn(|i| x0[i] as f32);
-                let mut mem = VecMemory::<f32>::new(d.qp.nv());
-                let mut u = [0.0f32; 3];
-                time_min(|| {
-                    mem.reset();
-                    black_box(m.solve(black_box(&x), &xr, &mut mem, &mut u));
-                })
-            })
-            .collect())
+            .map(|x0| core::array::from_fn(|i| x0[i] as f32))
+            .collect();
+        let mut mem = VecMemory::<f32>::new(d.qp.nv());
+        let mut u = [0.0f32; 3];
+        Ok(times_min(xs.len(), |i| {
+            mem.reset();
+            black_box(m.solve(black_box(&xs[i]), &xr, &mut mem, &mut u));
+        }))
     } else {
         let run = d.runner().map_err(|e| e.to_string())?;
-        Ok(x0s
-            .iter()
-            .map(|x0| {
-                let mut mem = run.memory();
-                time_min(|| {
-                    mem.reset();
-                    black_box(run.run(black_box(x0), &d.x_trim, &mut mem, None));
-                })
-            })
-            .collect())
+        let mut mem = run.memory();
+        Ok(times_min(x0s.len(), |i| {
+            mem.reset();
+            black_box(run.run(black_box(&x0s[i]), &d.x_trim, &mut mem, None));
+        }))
     }
 }
 

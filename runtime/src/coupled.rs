@@ -257,8 +257,7 @@ const LANES: usize = 8;
 const GROUPS: bool = cfg!(any(
     target_arch = "x86_64",
     target_arch = "x86",
-    target_arch = "aarch64",
-    target_arch = "wasm32"
+    target_arch = "aarch64"
 ));
 
 // Test code: indexing and panics are how a failed check reports.

@@ -7,7 +7,8 @@ Run from the repository root, after `bash tests/python/venv.sh`,
 (`gainsched mpc SPEC --export-qp FILE --samples K`):
 
     target/py-venv/bin/python tests/python/bench_mpc_vs_osqp.py \\
-        --timing-bin target/release/examples/mpc_timing FILE [FILE ...] [--json]
+        --timing-bin target/release/examples/mpc_timing FILE [FILE ...] [--json] \\
+        [--rounds R] [--repeats K]
 
 For each export file (format "gainsched-mpc-qp/1", read and validated by
 check_osqp.load_export; a malformed file exits 2):
@@ -40,6 +41,12 @@ check_osqp.load_export; a malformed file exits 2):
    for reference. Each instance is solved REPEATS times (default 5, in
    rounds over all instances, garbage collector off); the minimum per
    instance is kept and the median over instances is reported.
+4. repeats 1 and 3 in ROUNDS alternating rounds (default 5: the timing
+   program, then OSQP): the times of a shared machine drift over minutes,
+   and alternating exposes both solvers to the same drift. Each figure is
+   taken from its round with the smallest median (the least disturbed one),
+   the ratio OSQP/ADMM from those two, and the per-round ratios are printed
+   too (`--rounds 1` is the single measurement).
 
 Prints a table per file: horizon N, instances, ADMM iterations, ADMM and
 Clarabel median ns (from the timing program), OSQP's eps, OSQP's median
@@ -71,6 +78,7 @@ from check_osqp import load_all, osqp_data  # noqa: E402
 
 EPS_LADDER = tuple(10.0 ** -k for k in range(1, 9))  # 1e-1 ... 1e-8, loosest first
 DEFAULT_REPEATS = 5
+DEFAULT_ROUNDS = 5
 TIMING_KEYS = ("admm_ns", "clarabel_ns", "instances", "iterations", "macs_per_iteration",
                "macs_per_solve")
 STAT_KEYS = ("median", "min", "p95")
@@ -187,7 +195,7 @@ class OsqpBench:
         return stats(solve_ns.min(axis=0)), stats(wall_ns.min(axis=0))
 
 
-def bench_file(osqp, e, binary, repeats, log):
+def bench_file(osqp, e, binary, repeats, rounds, log):
     name = os.path.basename(e["path"])
     log(f"{name}: running {binary} ...")
     t = run_timing(binary, e["path"])
@@ -200,10 +208,23 @@ def bench_file(osqp, e, binary, repeats, log):
     b = OsqpBench(osqp, e)
     log(f"{name}: choosing OSQP's eps ...")
     chosen, ladder = b.choose_eps()
-    log(f"{name}: timing OSQP at eps {chosen['eps']:.0e} ({repeats} repeats) ...")
-    solve_ns, wall_ns = b.time(chosen["eps"], repeats)
+    per_round = []
+    for k in range(rounds):
+        log(f"{name}: round {k + 1}/{rounds}: {os.path.basename(binary)}, then OSQP at eps "
+            f"{chosen['eps']:.0e} ({repeats} repeats) ...")
+        tk = run_timing(binary, e["path"])
+        solve_k, wall_k = b.time(chosen["eps"], repeats)
+        per_round.append((tk, solve_k, wall_k))
+    # every figure from its least disturbed round (smallest median)
+    t = dict(t)
+    t["admm_ns"] = min((r[0]["admm_ns"] for r in per_round), key=lambda x: x["median"])
+    t["clarabel_ns"] = min((r[0]["clarabel_ns"] for r in per_round), key=lambda x: x["median"])
+    solve_ns = min((r[1] for r in per_round), key=lambda x: x["median"])
+    wall_ns = min((r[2] for r in per_round), key=lambda x: x["median"])
     admm_med = float(t["admm_ns"]["median"])
     ratio = (lambda x: x / admm_med if admm_med > 0 else None)
+    round_ratios = [r[1]["median"] / r[0]["admm_ns"]["median"]
+                    if r[0]["admm_ns"]["median"] > 0 else None for r in per_round]
     return {
         "file": e["path"],
         "spec": e["spec"],
@@ -223,6 +244,8 @@ def bench_file(osqp, e, binary, repeats, log):
                  "ladder": [{k: a[k] for k in ("eps", "worst_u0_error", "unsolved", "ok",
                                                 "iterations_median")} for a in ladder]},
         "ratio_osqp_admm": ratio(solve_ns["median"]),
+        "rounds": rounds,
+        "round_ratios_osqp_admm": round_ratios,
         "ratio_osqp_wall_admm": ratio(wall_ns["median"]),
         "ratio_clarabel_admm": ratio(float(t["clarabel_ns"]["median"])),
     }
@@ -268,6 +291,9 @@ def print_table(rows, meta):
           "(u0_osqp = u_trim + dU[0:nu], not projected); ns = info.solve_time (C solver, "
           "no Python overhead), wall = perf_counter around solve(); min of "
           f"{meta['repeats']} repeats per instance, median over instances")
+    print(f"{meta['rounds']} alternating rounds (timing program, then OSQP); every time below is "
+          "from its round with the smallest median (the least disturbed by other work), and "
+          "the ratio is theirs; the per-round ratios follow the table")
     print()
     head = (f"{'N':>3} {'inst':>5} {'ADMM it':>7} {'ADMM ns':>9} {'Clarabel ns':>11} "
             f"{'OSQP eps':>8} {'OSQP it':>7} {'OSQP ns':>9} {'wall ns':>9} {'OSQP/ADMM':>9} "
@@ -291,6 +317,8 @@ def print_table(rows, meta):
                            for a in o["ladder"])
         print(f"N={r['horizon']} {os.path.basename(r['file'])}: admm.tolerance "
               f"{r['admm']['tolerance']:.2e}; OSQP worst |u0 - u0_clarabel| by eps: {ladder}")
+        print(f"  OSQP/ADMM per round: "
+              + ", ".join(fmt_ratio(x) for x in r["round_ratios_osqp_admm"]))
         if not o["tolerance_met"]:
             print(f"  * no eps down to {EPS_LADDER[-1]:.0e} met the tolerance; timed at "
                   f"{o['eps']:.0e}")
@@ -303,10 +331,15 @@ def main():
     ap.add_argument("--json", action="store_true", help="print one JSON object, not a table")
     ap.add_argument("--repeats", type=int, default=DEFAULT_REPEATS,
                     help=f"solves per instance, the minimum is kept (default {DEFAULT_REPEATS})")
+    ap.add_argument("--rounds", type=int, default=DEFAULT_ROUNDS,
+                    help="alternating rounds of the timing program and OSQP; each figure is "
+                         f"taken from its round with the smallest median (default {DEFAULT_ROUNDS})")
     ap.add_argument("files", nargs="+", metavar="FILE", help="a `gainsched mpc --export-qp` file")
     args = ap.parse_args()
     if args.repeats < 1:
         ap.error("--repeats must be at least 1")
+    if args.rounds < 1:
+        ap.error("--rounds must be at least 1")
     binary = os.path.abspath(args.timing_bin)
     if not (os.path.isfile(binary) and os.access(binary, os.X_OK)):
         fail(f"timing program {binary} not found or not executable; build it with "
@@ -320,10 +353,11 @@ def main():
         print(msg, file=sys.stderr if args.json else sys.stdout, flush=True)
 
     load_start = os.getloadavg()[0]
-    rows = [bench_file(osqp, e, binary, args.repeats, log) for e in exports]
+    rows = [bench_file(osqp, e, binary, args.repeats, args.rounds, log) for e in exports]
     cpu, cores = machine()
     meta = {"cpu": cpu, "cores": cores, "osqp": osqp.__version__, "numpy": np.__version__,
-            "scipy": scipy.__version__, "repeats": args.repeats, "load_start": load_start,
+            "scipy": scipy.__version__, "repeats": args.repeats, "rounds": args.rounds,
+            "load_start": load_start,
             "load_end": os.getloadavg()[0], "timing_bin": binary}
     if args.json:
         json.dump(finite_or_none({"meta": meta, "files": rows}), sys.stdout, indent=1,
