@@ -126,6 +126,9 @@ impl<T: Scalar, const NU: usize> CoupledBox<'_, T, NU> {
     /// in the same order as [`CoupledBox::project`], so the same bits. Does
     /// nothing (and returns `false`) when `v` or `out` is shorter than
     /// `NU n`.
+    ///
+    /// Not inlined: `Mpc::solve` calls it twice (cold start and iteration),
+    /// and one copy of the group code serves both.
     #[inline(never)]
     pub fn project_stages(&self, v: &[T], out: &mut [T], n: usize) -> bool {
         let Some(len) = n.checked_mul(NU) else {
@@ -252,8 +255,9 @@ const LANES: usize = 8;
 /// Whether [`CoupledBox::project_stages`] takes stages in groups: on targets
 /// with a vector unit the group's operations run as vector instructions; on
 /// the others (the Cortex-M4F's FPU is scalar) the group's code is only
-/// larger (3.4 KB of flash against the loop of one stage) for few saved
-/// instructions. The results are the same bits either way.
+/// larger (3.4 KB of flash) and no faster: 35,770 against 35,066 QEMU
+/// instructions per MPC solve one stage at a time (measured before the
+/// panel product). The results are the same bits either way.
 const GROUPS: bool = cfg!(any(
     target_arch = "x86_64",
     target_arch = "x86",
@@ -267,6 +271,13 @@ mod tests {
     use super::*;
     use crate::constraints::InputConstraints;
     use crate::project::ProjectionOutcome;
+
+    /// Storage for [`robofly`]'s pieces.
+    const NO_PIECES: [Piece<f64>; 7] = [Piece {
+        mask: 0,
+        constant: 0.0,
+        inv_weight: 0.0,
+    }; 7];
 
     /// The RoboFly set in volts (`A >= 0`, `A ± dA ± Vo <= 250`, and the
     /// implied `A <= 250`) as rows, and as a `CoupledBox` with its pieces
@@ -307,11 +318,7 @@ mod tests {
 
     #[test]
     fn the_closed_form_is_the_exact_projection() {
-        let mut pieces = [Piece {
-            mask: 0,
-            constant: 0.0,
-            inv_weight: 0.0,
-        }; 7];
+        let mut pieces = NO_PIECES;
         let (rows, fast) = robofly(&mut pieces);
         // a fixed sequence of points at many scales (SplitMix64)
         let mut state = 0x1234_5678_u64;
@@ -353,11 +360,7 @@ mod tests {
     /// of `LANES` and the single stages after them).
     #[test]
     fn all_stages_at_once_give_the_bits_of_one_at_a_time() {
-        let mut pieces = [Piece {
-            mask: 0,
-            constant: 0.0,
-            inv_weight: 0.0,
-        }; 7];
+        let mut pieces = NO_PIECES;
         let (_, fast) = robofly(&mut pieces);
         let mut state = 0x9e37_u64;
         let mut next = || {
@@ -407,11 +410,7 @@ mod tests {
 
     #[test]
     fn non_finite_points_give_non_finite_output() {
-        let mut pieces = [Piece {
-            mask: 0,
-            constant: 0.0,
-            inv_weight: 0.0,
-        }; 7];
+        let mut pieces = NO_PIECES;
         let (_, fast) = robofly(&mut pieces);
         let mut out = [0.0; 3];
         fast.project(&[f64::NAN, 1.0, 2.0], &mut out);
