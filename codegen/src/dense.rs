@@ -233,6 +233,99 @@ pub mod sq {
             }
         }
     }
+
+    /// `out = ((a + b) + (a + b)^T) / 2`, entry by entry as
+    /// `0.5 * ((a_ij + b_ij) + (a_ji + b_ji))`; returns the sum of the
+    /// squares of `out`'s entries, taken down the columns in order.
+    pub fn sym_sum(n: usize, a: &[f64], b: &[f64], out: &mut [f64]) -> f64 {
+        let mut s = 0.0;
+        for j in 0..n {
+            for i in 0..n {
+                let (ij, ji) = (j * n + i, i * n + j);
+                let v = 0.5 * ((a[ij] + b[ij]) + (a[ji] + b[ji]));
+                out[ij] = v;
+                s += v * v;
+            }
+        }
+        s
+    }
+
+    /// The sum of the squares of the entries of `(d + d^T) / 2`, each
+    /// `0.5 * (d_ij + d_ji)`, taken down the columns in order.
+    pub fn sym_norm2(n: usize, d: &[f64]) -> f64 {
+        let mut s = 0.0;
+        for j in 0..n {
+            for i in 0..n {
+                let v = 0.5 * (d[j * n + i] + d[i * n + j]);
+                s += v * v;
+            }
+        }
+        s
+    }
+
+    /// `x` as an `N x N` array of columns, if it holds at least `N * N`
+    /// entries.
+    #[inline(always)]
+    pub fn square<const N: usize>(x: &[f64]) -> Option<&[[f64; N]; N]> {
+        x.as_chunks::<N>()
+            .0
+            .get(..N)
+            .and_then(|c| <&[[f64; N]; N]>::try_from(c).ok())
+    }
+
+    /// [`square`] for a mutable slice.
+    #[inline(always)]
+    pub fn square_mut<const N: usize>(x: &mut [f64]) -> Option<&mut [[f64; N]; N]> {
+        x.as_chunks_mut::<N>()
+            .0
+            .get_mut(..N)
+            .and_then(|c| <&mut [[f64; N]; N]>::try_from(c).ok())
+    }
+
+    /// [`transpose`] for a size known at compile time.
+    pub fn transpose_fixed<const N: usize>(a: &[f64], out: &mut [f64]) {
+        let (Some(a), Some(o)) = (square::<N>(a), square_mut::<N>(out)) else {
+            return transpose(N, a, out);
+        };
+        for j in 0..N {
+            for i in 0..N {
+                o[i][j] = a[j][i];
+            }
+        }
+    }
+
+    /// [`sym_sum`] for a size known at compile time (same operations, same
+    /// order, same bits).
+    pub fn sym_sum_fixed<const N: usize>(a: &[f64], b: &[f64], out: &mut [f64]) -> f64 {
+        let (Some(a), Some(b), Some(o)) = (square::<N>(a), square::<N>(b), square_mut::<N>(out))
+        else {
+            return sym_sum(N, a, b, out);
+        };
+        let mut s = 0.0;
+        for j in 0..N {
+            for i in 0..N {
+                let v = 0.5 * ((a[j][i] + b[j][i]) + (a[i][j] + b[i][j]));
+                o[j][i] = v;
+                s += v * v;
+            }
+        }
+        s
+    }
+
+    /// [`sym_norm2`] for a size known at compile time (same bits).
+    pub fn sym_norm2_fixed<const N: usize>(d: &[f64]) -> f64 {
+        let Some(d) = square::<N>(d) else {
+            return sym_norm2(N, d);
+        };
+        let mut s = 0.0;
+        for (j, col) in d.iter().enumerate() {
+            for (i, x) in col.iter().enumerate() {
+                let v = 0.5 * (x + d[i][j]);
+                s += v * v;
+            }
+        }
+        s
+    }
 }
 
 /// A matrix dimension, known at compile time ([`Fixed`]) or not ([`Dyn`]).
@@ -251,6 +344,12 @@ pub trait Size: Copy {
     fn solve(self, lu: &Lu, x: &mut [f64], scratch: &mut [f64]);
     /// Refactorizes `lu` with the column-major matrix `a`.
     fn factor(self, lu: &mut Lu, a: &[f64]) -> Result<(), Singular>;
+    /// `out = a^T`.
+    fn transpose(self, a: &[f64], out: &mut [f64]);
+    /// [`sq::sym_sum`].
+    fn sym_sum(self, a: &[f64], b: &[f64], out: &mut [f64]) -> f64;
+    /// [`sq::sym_norm2`].
+    fn sym_norm2(self, d: &[f64]) -> f64;
 }
 /// A dimension known at compile time.
 #[derive(Clone, Copy)]
@@ -269,6 +368,15 @@ impl<const N: usize> Size for Fixed<N> {
     fn factor(self, lu: &mut Lu, a: &[f64]) -> Result<(), Singular> {
         lu.refactor_fixed::<N>(a)
     }
+    fn transpose(self, a: &[f64], out: &mut [f64]) {
+        sq::transpose_fixed::<N>(a, out);
+    }
+    fn sym_sum(self, a: &[f64], b: &[f64], out: &mut [f64]) -> f64 {
+        sq::sym_sum_fixed::<N>(a, b, out)
+    }
+    fn sym_norm2(self, d: &[f64]) -> f64 {
+        sq::sym_norm2_fixed::<N>(d)
+    }
 }
 /// A dimension known at run time.
 #[derive(Clone, Copy)]
@@ -286,6 +394,15 @@ impl Size for Dyn {
     }
     fn factor(self, lu: &mut Lu, a: &[f64]) -> Result<(), Singular> {
         lu.refactor_raw(a)
+    }
+    fn transpose(self, a: &[f64], out: &mut [f64]) {
+        sq::transpose(self.0, a, out);
+    }
+    fn sym_sum(self, a: &[f64], b: &[f64], out: &mut [f64]) -> f64 {
+        sq::sym_sum(self.0, a, b, out)
+    }
+    fn sym_norm2(self, d: &[f64]) -> f64 {
+        sq::sym_norm2(self.0, d)
     }
 }
 
@@ -425,17 +542,17 @@ impl Lu {
     /// [`Lu::refactor_raw`] for a size known at compile time (the same
     /// elimination on arrays, unrolled by the compiler; same bits).
     pub fn refactor_fixed<const N: usize>(&mut self, a: &[f64]) -> Result<(), Singular> {
-        if self.n != N {
+        if self.n != N || self.perm.len() != N {
             return self.refactor_raw(a);
         }
-        let (Some(src), Some(lu)) = (
-            a.as_chunks::<N>().0.get(..N),
-            self.lu.as_chunks_mut::<N>().0.get_mut(..N),
-        ) else {
+        let Some(src) = sq::square::<N>(a) else {
             return self.refactor_raw(a);
         };
-        lu.copy_from_slice(src);
-        for (i, p) in self.perm.iter_mut().enumerate() {
+        // work on a local array: every index below is in bounds by type,
+        // so the loops unroll without checks
+        let mut lu: [[f64; N]; N] = *src;
+        let mut perm = [0usize; N];
+        for (i, p) in perm.iter_mut().enumerate() {
             *p = i;
         }
         let (mut pmin, mut pmax) = (f64::INFINITY, 0.0f64);
@@ -454,7 +571,7 @@ impl Lu {
                 return Err(Singular { pivot_ratio: 0.0 });
             }
             if p != k {
-                self.perm.swap(p, k);
+                perm.swap(p, k);
                 for col in lu.iter_mut() {
                     col.swap(k, p);
                 }
@@ -474,6 +591,10 @@ impl Lu {
                 }
             }
         }
+        for (dst, col) in self.lu.chunks_exact_mut(N).zip(&lu) {
+            dst.copy_from_slice(col);
+        }
+        self.perm.copy_from_slice(&perm);
         self.pivot_ratio = if N == 0 { 1.0 } else { pmin / pmax };
         Ok(())
     }
@@ -498,7 +619,14 @@ impl Lu {
     /// substitution order (which the blocked loops reproduce exactly), on
     /// arrays, so the compiler unrolls it. Same bits as `solve_raw`.
     pub fn solve_fixed<const N: usize>(&self, x: &mut [f64]) {
-        let Some(lu) = self.lu.as_chunks::<N>().0.get(..N) else {
+        let Some(lu) = sq::square::<N>(&self.lu) else {
+            return;
+        };
+        let Some(perm) = self
+            .perm
+            .get(..N)
+            .and_then(|p| <&[usize; N]>::try_from(p).ok())
+        else {
             return;
         };
         if self.n != N {
@@ -506,7 +634,7 @@ impl Lu {
         }
         for xj in x.as_chunks_mut::<N>().0 {
             let mut y = [0.0f64; N];
-            for (yi, &p) in y.iter_mut().zip(&self.perm) {
+            for (yi, &p) in y.iter_mut().zip(perm) {
                 *yi = xj[p];
             }
             for k in 0..N {
@@ -770,6 +898,21 @@ mod tests {
         l1.solve_raw(n, &mut x1, &mut vec![0.0; n]);
         l2.solve_fixed::<7>(&mut x2);
         assert!(x1.iter().zip(&x2).all(|(x, y)| x.to_bits() == y.to_bits()));
+        let same = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits());
+        let (mut t1, mut t2) = (vec![0.0; n * n], vec![0.0; n * n]);
+        sq::transpose(n, &a, &mut t1);
+        sq::transpose_fixed::<7>(&a, &mut t2);
+        assert!(same(&t1, &t2) && t1[1] == a[n]);
+        let (mut s1, mut s2) = (vec![0.0; n * n], vec![0.0; n * n]);
+        let n1 = sq::sym_sum(n, &a, &b, &mut s1);
+        let n2 = sq::sym_sum_fixed::<7>(&a, &b, &mut s2);
+        assert!(same(&s1, &s2) && n1.to_bits() == n2.to_bits());
+        assert_eq!(s1[1], s1[n]);
+        assert_eq!(s1[1], 0.5 * ((a[1] + b[1]) + (a[n] + b[n])));
+        let want: f64 = s1.iter().map(|v| v * v).sum();
+        assert!((n1 - want).abs() <= 1e-12 * want);
+        let (d1, d2) = (sq::sym_norm2(n, &a), sq::sym_norm2_fixed::<7>(&a));
+        assert_eq!(d1.to_bits(), d2.to_bits());
     }
 
     #[test]

@@ -2,7 +2,8 @@
 //! stabilizability and detectability (Popov-Belevitch-Hautus tests) and
 //! closed-loop spectra.
 //!
-//! These use faer's eigenvalue and singular-value decompositions. They decide
+//! The spectra come from [`super::eig`] (a small deterministic Hessenberg QR),
+//! the singular values and symmetric eigenvalues from faer. They decide
 //! pass/fail and give the reported spectra; they never produce a number that
 //! is emitted into a table (see [`crate::dense`] for why).
 
@@ -25,8 +26,7 @@ pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
     let blocks = super::blocks::of_matrix(a);
     let mut v: Vec<(f64, f64)> = Vec::with_capacity(a.nrows());
     if blocks.len() == 1 {
-        let ev = a.eigenvalues().ok()?;
-        v.extend(ev.iter().map(|z| (z.re, z.im)));
+        v.extend(super::eig::eigenvalues(a)?);
     } else {
         for b in &blocks {
             if let [i] = b[..] {
@@ -36,8 +36,7 @@ pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
                 v.push((a[(i, i)], 0.0));
                 continue;
             }
-            let ev = super::blocks::sub(a, b).eigenvalues().ok()?;
-            v.extend(ev.iter().map(|z| (z.re, z.im)));
+            v.extend(super::eig::eigenvalues(super::blocks::sub(a, b).as_ref())?);
         }
     }
     v.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));

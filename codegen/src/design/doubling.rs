@@ -148,7 +148,6 @@ struct Doubler<S> {
 
 impl<S: dense::Size> Step for Doubler<S> {
     fn step(&mut self) -> Result<(f64, f64, bool), dense::Singular> {
-        use dense::sq;
         let (size, n) = (self.size, self.size.get());
         let lu = self
             .lu
@@ -166,25 +165,17 @@ impl<S: dense::Size> Step for Doubler<S> {
         // A W^-1 A
         size.mul(&self.a, &self.wa, &mut self.a_next);
         // G + (A W^-1 G) A'
-        sq::transpose(n, &self.a, &mut self.at);
+        size.transpose(&self.a, &mut self.at);
         size.mul(&self.a, &self.wg, &mut self.t1);
         size.mul(&self.t1, &self.at, &mut self.t2);
         // H + A' (H W^-1 A); wg is free again and holds dH
         size.mul(&self.h, &self.wa, &mut self.t1);
         size.mul(&self.at, &self.t1, &mut self.wg);
-        let (g, h, t2, wg) = (&self.g, &self.h, &self.t2, &self.wg);
-        let (mut dh2, mut h2) = (0.0, 0.0);
-        for j in 0..n {
-            for i in 0..n {
-                let (ij, ji) = (j * n + i, i * n + j);
-                self.g_next[ij] = 0.5 * ((g[ij] + t2[ij]) + (g[ji] + t2[ji]));
-                let dij = 0.5 * (wg[ij] + wg[ji]);
-                let hij = 0.5 * ((h[ij] + wg[ij]) + (h[ji] + wg[ji]));
-                self.h_next[ij] = hij;
-                dh2 += dij * dij;
-                h2 += hij * hij;
-            }
-        }
+        // G <- sym(G + dG), H <- sym(H + dH), and the norms of the stopping
+        // rule
+        size.sym_sum(&self.g, &self.t2, &mut self.g_next);
+        let h2 = size.sym_sum(&self.h, &self.wg, &mut self.h_next);
+        let dh2 = size.sym_norm2(&self.wg);
         let finite = self.a_next.iter().all(|v| v.is_finite());
         std::mem::swap(&mut self.a, &mut self.a_next);
         std::mem::swap(&mut self.g, &mut self.g_next);

@@ -4,6 +4,7 @@
 pub mod blocks;
 pub mod certify;
 mod doubling;
+pub mod eig;
 pub mod lqr;
 pub mod mpc;
 mod refine;
