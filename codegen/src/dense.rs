@@ -466,6 +466,21 @@ impl Lu {
         Ok(lu)
     }
 
+    /// The factorization of the `n x n` identity: buffers to refactorize
+    /// into ([`Size::factor`]) without a first elimination.
+    pub fn identity(n: usize) -> Self {
+        let mut lu = vec![0.0; n * n];
+        for i in 0..n {
+            lu[i * n + i] = 1.0;
+        }
+        Self {
+            n,
+            lu,
+            perm: (0..n).collect(),
+            pivot_ratio: 1.0,
+        }
+    }
+
     /// Factorizes `a` (same size as before) into this factorization's
     /// buffers, without allocating.
     pub fn refactor(&mut self, a: MatRef<'_, f64>) -> Result<(), Singular> {
@@ -541,6 +556,10 @@ impl Lu {
 
     /// [`Lu::refactor_raw`] for a size known at compile time (the same
     /// elimination on arrays, unrolled by the compiler; same bits).
+    // Index loops from `k + 1`: on the fixed arrays they compile to fewer
+    // instructions than `skip(k + 1)` iterators (callgrind on a 21 x 21
+    // schedule: 14.7 M against 18.1 M for the factorizations).
+    #[allow(clippy::needless_range_loop)]
     pub fn refactor_fixed<const N: usize>(&mut self, a: &[f64]) -> Result<(), Singular> {
         if self.n != N || self.perm.len() != N {
             return self.refactor_raw(a);
@@ -559,9 +578,9 @@ impl Lu {
         for k in 0..N {
             let mut p = k;
             let mut best = lu[k][k].abs();
-            for (i, v) in lu[k].iter().enumerate().skip(k + 1) {
-                if v.abs() > best {
-                    best = v.abs();
+            for i in k + 1..N {
+                if lu[k][i].abs() > best {
+                    best = lu[k][i].abs();
                     p = i;
                 }
             }
@@ -577,8 +596,8 @@ impl Lu {
                 }
             }
             let pivot = lu[k][k];
-            for v in lu[k].iter_mut().skip(k + 1) {
-                *v /= pivot;
+            for i in k + 1..N {
+                lu[k][i] /= pivot;
             }
             let lk = lu[k];
             for col in lu.iter_mut().skip(k + 1) {
@@ -586,8 +605,8 @@ impl Lu {
                 if ukj == 0.0 {
                     continue;
                 }
-                for (x, l) in col.iter_mut().zip(&lk).skip(k + 1) {
-                    *x -= l * ukj;
+                for i in k + 1..N {
+                    col[i] -= lk[i] * ukj;
                 }
             }
         }

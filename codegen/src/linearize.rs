@@ -155,7 +155,8 @@ fn expm_sized<S: dense::Size>(size: S, m: &[f64], norm: f64) -> Result<Vec<f64>,
     let rational = |u: Vec<f64>, v: Vec<f64>| -> Result<Vec<f64>, DiscretizeError> {
         let p: Vec<f64> = v.iter().zip(&u).map(|(v, u)| v + u).collect();
         let q: Vec<f64> = v.iter().zip(&u).map(|(v, u)| v - u).collect();
-        let lu = Lu::new(MatRef::from_column_major_slice(&q, n, n))
+        let mut lu = Lu::identity(n);
+        size.factor(&mut lu, &q)
             .map_err(|_| DiscretizeError::Singular)?;
         let mut x = p;
         let mut scratch = vec![0.0; n];

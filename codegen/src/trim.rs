@@ -11,9 +11,9 @@
 //! hidden: a tilt held without drag leaves a steady acceleration `u' = g sin
 //! theta` that no input can cancel, and the caller should see it.
 
-use crate::dense::{self, Lu};
+use crate::dense::Lu;
 use crate::model::{extended_derivative, extended_jacobian_columns, Dynamics};
-use faer::Mat;
+use faer::MatRef;
 use std::collections::BTreeMap;
 
 /// What to trim: fixed values, free variables and the derivatives that must
@@ -264,29 +264,44 @@ pub fn trim<M: Dynamics + ?Sized>(
         }
         iterations += 1;
         let cols = extended_jacobian_columns(model, &x, &u, &free_cols);
-        let j = Mat::from_fn(targets.len(), nf, |ri, cj| cols[(targets[ri], cj)]);
-        let jtj = dense::mul_tn(j.as_ref(), j.as_ref());
-        let rv = Mat::from_fn(r.len(), 1, |i, _| r[i]);
-        let jtr = dense::mul_tn(j.as_ref(), rv.as_ref());
-        let diag: Vec<f64> = (0..nf).map(|i| jtj[(i, i)].max(1e-300)).collect();
+        // the normal equations J'J s = J'r on plain column-major buffers
+        // (a handful of unknowns: faer's matrices would cost more than the
+        // arithmetic); each sum is taken over the targets in order, as
+        // `dense::mul_tn` does
+        let nt = targets.len();
+        let jm: Vec<f64> = (0..nf)
+            .flat_map(|cj| targets.iter().map(move |&t| (t, cj)))
+            .map(|(t, cj)| cols[(t, cj)])
+            .collect();
+        let col = |c: usize| &jm[c * nt..(c + 1) * nt];
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0, |s, (x, y)| s + x * y);
+        let jtj: Vec<f64> = (0..nf * nf)
+            .map(|e| dot(col(e % nf), col(e / nf)))
+            .collect();
+        let jtr: Vec<f64> = (0..nf).map(|i| dot(col(i), &r)).collect();
+        let diag: Vec<f64> = (0..nf).map(|i| jtj[i * nf + i].max(1e-300)).collect();
         let mut improved = false;
         // a polishing step at rounding level either helps at once or not at
         // all: do not spend damping trials on noise
         let trials = if polish > 0 { 1 } else { 30 };
+        let mut lhs = vec![0.0; nf * nf];
+        let mut scratch = vec![0.0; nf];
         for _ in 0..trials {
-            let lhs = Mat::from_fn(nf, nf, |i, k| {
-                jtj[(i, k)] + if i == k { lambda * diag[i] } else { 0.0 }
-            });
-            let Ok(lu) = Lu::new(lhs.as_ref()) else {
+            for (e, v) in lhs.iter_mut().enumerate() {
+                let (i, k) = (e % nf, e / nf);
+                *v = jtj[e] + if i == k { lambda * diag[i] } else { 0.0 };
+            }
+            let Ok(lu) = Lu::new(MatRef::from_column_major_slice(&lhs, nf, nf)) else {
                 lambda *= 10.0;
                 continue;
             };
-            let step = lu.solve(jtr.as_ref());
+            let mut step = jtr.clone();
+            lu.solve_raw(nf, &mut step, &mut scratch);
             let (mut xt, mut ut) = (x.clone(), u.clone());
             for (k, var) in free.iter().enumerate() {
                 match *var {
-                    Var::State(i) => xt[i] -= step[(k, 0)],
-                    Var::Input(i) => ut[i] -= step[(k, 0)],
+                    Var::State(i) => xt[i] -= step[k],
+                    Var::Input(i) => ut[i] -= step[k],
                 }
             }
             let (rt, ft) = residual(&xt, &ut);

@@ -107,8 +107,7 @@ fn stepper<S: dense::Size + 'static>(
 ) -> Box<dyn Step> {
     let n = size.get();
     let z = || vec![0.0; n * n];
-    // the identity always factors
-    let lu = dense::Lu::new(Mat::<f64>::identity(n, n).as_ref()).ok();
+    let lu = dense::Lu::identity(n);
     Box::new(Doubler {
         size,
         a,
@@ -143,16 +142,13 @@ struct Doubler<S> {
     g_next: Vec<f64>,
     h_next: Vec<f64>,
     scratch: Vec<f64>,
-    lu: Option<Lu>,
+    lu: Lu,
 }
 
 impl<S: dense::Size> Step for Doubler<S> {
     fn step(&mut self) -> Result<(f64, f64, bool), dense::Singular> {
         let (size, n) = (self.size, self.size.get());
-        let lu = self
-            .lu
-            .as_mut()
-            .ok_or(dense::Singular { pivot_ratio: 0.0 })?;
+        let lu = &mut self.lu;
         size.mul(&self.g, &self.h, &mut self.w);
         for i in 0..n {
             self.w[i * n + i] += 1.0;
