@@ -888,6 +888,33 @@ mod tests {
                 assert_eq!(c[(i, j)].to_bits(), s.to_bits());
             }
         }
+        // A^T B, from an owned A and from a strided (transposed) view, and
+        // A B from a transposed view: the textbook sums, bit for bit
+        let at = a.transpose().to_owned();
+        let check = |x: MatRef<'_, f64>, y: MatRef<'_, f64>| {
+            let tn = mul_tn(x, y);
+            assert_eq!((tn.nrows(), tn.ncols()), (x.ncols(), y.ncols()));
+            for i in 0..tn.nrows() {
+                for j in 0..tn.ncols() {
+                    let mut s = 0.0;
+                    for k in 0..x.nrows() {
+                        s += x[(k, i)] * y[(k, j)];
+                    }
+                    assert_eq!(tn[(i, j)].to_bits(), s.to_bits(), "({i}, {j})");
+                }
+            }
+        };
+        check(at.as_ref(), b.as_ref());
+        check(a.transpose(), a.transpose());
+        let c2 = mul(at.transpose(), b.as_ref());
+        assert!((0..9).all(|i| (0..5).all(|j| c2[(i, j)].to_bits() == c[(i, j)].to_bits())));
+        assert_eq!(
+            mul_tn(
+                Mat::<f64>::zeros(0, 3).as_ref(),
+                Mat::<f64>::zeros(0, 2).as_ref()
+            ),
+            Mat::<f64>::zeros(3, 2)
+        );
     }
 
     #[test]

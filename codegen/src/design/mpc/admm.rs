@@ -267,6 +267,23 @@ fn check_coupled(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> bool {
 }
 
 fn check_dims<const NU: usize>(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> bool {
+    // the exact projection with the rows padded to 8 when they fit (half
+    // the work of 16 per sample; RoboFly has 6)
+    let nc = rows.nrows();
+    if nc <= CHECK_ROWS_FEW {
+        check_padded::<NU, CHECK_ROWS_FEW>(c, rows, bounds)
+    } else if nc <= CHECK_ROWS {
+        check_padded::<NU, CHECK_ROWS>(c, rows, bounds)
+    } else {
+        false
+    }
+}
+
+fn check_padded<const NU: usize, const NC: usize>(
+    c: &Coupled,
+    rows: &Mat<f64>,
+    bounds: &[f64],
+) -> bool {
     use gainsched_runtime::{CoupledBox, ProjectionOutcome};
     let pieces = c.pieces_in::<f64>();
     let fast = CoupledBox::<f64, NU> {
@@ -276,6 +293,9 @@ fn check_dims<const NU: usize>(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> 
         weight: core::array::from_fn(|j| c.weight[j]),
         pieces: &pieces,
     };
+    // the exact active-set projection onto `{v : rows v <= bounds}`, the
+    // rows padded as `0 v <= 1` (which no finite point violates)
+    let exact: InputConstraints<f64, NU, NC> = padded_rows(rows, bounds);
     let mut rng = super::tune::SplitMix::new(0x636f_7570_6c65_6421);
     let scale = bounds.iter().fold(1.0f64, |m, b| m.max(b.abs()));
     for n in 0..4000 {
@@ -287,8 +307,8 @@ fn check_dims<const NU: usize>(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> 
             let g: f64 = (0..NU).map(|j| rows[(i, j)] * a[j]).sum();
             g <= bounds[i] + 1e-9 * (1.0 + size)
         });
-        let exact = project_rows::<NU>(rows, bounds, &v, &mut b);
-        if !ok || exact == ProjectionOutcome::Failed {
+        let outcome = exact.project(&v, &[0.0; NU], &mut b).outcome;
+        if !ok || outcome == ProjectionOutcome::Failed {
             return false;
         }
         let err = (0..NU).fold(0.0f64, |m, j| m.max((a[j] - b[j]).abs()));
@@ -304,22 +324,9 @@ fn check_dims<const NU: usize>(c: &Coupled, rows: &Mat<f64>, bounds: &[f64]) -> 
 /// plus 8 bounds).
 pub const CHECK_ROWS: usize = 16;
 
-/// The exact projection onto `{v : rows v <= bounds}` by the runtime's
-/// active-set method (up to [`CHECK_ROWS`] rows; the rest padded as
-/// `0 v <= 1`, which no finite point violates).
-fn project_rows<const NU: usize>(
-    rows: &Mat<f64>,
-    bounds: &[f64],
-    v: &[f64; NU],
-    out: &mut [f64; NU],
-) -> gainsched_runtime::ProjectionOutcome {
-    let nc = rows.nrows();
-    if nc > CHECK_ROWS {
-        return gainsched_runtime::ProjectionOutcome::Failed;
-    }
-    let limits: InputConstraints<f64, NU, CHECK_ROWS> = padded_rows(rows, bounds);
-    limits.project(v, &[0.0; NU], out).outcome
-}
+/// Up to this many rows the check pads to this size instead of
+/// [`CHECK_ROWS`].
+const CHECK_ROWS_FEW: usize = 8;
 
 /// Builds the tables for `rho`, `alpha`, `momentum`, `start` and
 /// `iterations`.
