@@ -7,7 +7,8 @@
 //! bit-identical on every machine and thread count. faer's own kernels pick
 //! AVX2/AVX-512/FMA paths at run time, which changes the last bits; we use faer
 //! for its matrix type and for the decompositions that only *certify* a result
-//! (eigenvalues, singular values), never for numbers that are emitted.
+//! (singular values, symmetric eigenvalues), never for numbers that are
+//! emitted. General spectra come from [`crate::design::eig`].
 //!
 //! Matrices are faer's column-major [`Mat<f64>`]; the inner loops run down
 //! contiguous columns so the compiler can vectorize them without reassociating.
