@@ -465,7 +465,8 @@ mod tests {
             let a = &v * &d * &vinv;
             let got = sorted(eigenvalues(a.as_ref()).unwrap());
             let err = distance(&got, &sorted(want));
-            assert!(err <= 1e-12, "n = {n}: error {err:.3e}");
+            // observed: at most 5.6e-15 over these sizes
+            assert!(err <= 1e-13, "n = {n}: error {err:.3e}");
         }
     }
 
@@ -495,7 +496,8 @@ mod tests {
             // both are backward stable; eigenvalues of a random matrix are
             // well conditioned, graded ones less so
             let norm = crate::dense::fro(a.as_ref()).max(1.0);
-            let tol = if graded { 1e-7 } else { 1e-11 } * norm;
+            // (observed: 1.8e-15 and 2.0e-8 relative to |A|_F)
+            let tol = if graded { 1e-7 } else { 1e-13 } * norm;
             let err = distance(&got, &want);
             assert!(err <= tol, "trial {trial} (n = {n}): {err:.3e}");
         }
