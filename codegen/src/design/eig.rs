@@ -8,8 +8,8 @@
 //! 4 x 4 closed loop at every grid node and cell midpoint (841 spectra on a
 //! 21 x 21 grid). At those sizes faer's general eigenvalue solver spends
 //! most of its time setting up workspaces and allocating (88 k instructions
-//! per 10 x 10 closed loop, callgrind); this routine works in one buffer and
-//! costs a fraction of that. It is also plain scalar code in a fixed order,
+//! per RoboFly closed loop, split into its two blocks, callgrind); this
+//! routine works in one buffer and takes 38 k. It is also plain scalar code in a fixed order,
 //! so the reported eigenvalues are the same bits on every machine, which
 //! faer's runtime-dispatched kernels do not promise.
 //!
