@@ -9,9 +9,20 @@ cd "$(dirname "$0")/.."
 # each step prints the seconds since the start, to see where CI time goes
 step() { printf '\n== %s (at %d s)\n' "$*" "$SECONDS"; }
 
-step "toolchain: rustfmt, clippy, thumbv7em-none-eabihf"
+step "toolchain: rustfmt, clippy, thumbv7em-none-eabihf, a C compiler"
 rustup component add rustfmt clippy
 rustup target add thumbv7em-none-eabihf
+# the CLI's allocator (mimalloc) builds C sources through the `cc` crate
+if ! command -v cc >/dev/null 2>&1; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+        echo "no C compiler: installing gcc with apt-get"
+        apt-get update -q >/dev/null
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends gcc libc6-dev >/dev/null
+    else
+        echo "error: no C compiler (cc); install one (Debian/Ubuntu: apt-get install gcc), or run this script as root on Debian to let it do so" >&2
+        exit 1
+    fi
+fi
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
