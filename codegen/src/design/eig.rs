@@ -9,9 +9,9 @@
 //! 21 x 21 grid). At those sizes faer's general eigenvalue solver spends
 //! most of its time setting up workspaces and allocating (88 k instructions
 //! per RoboFly closed loop, split into its two blocks, callgrind); this
-//! routine works in one buffer and takes 38 k. It is also plain scalar code in a fixed order,
-//! so the reported eigenvalues are the same bits on every machine, which
-//! faer's runtime-dispatched kernels do not promise.
+//! routine works in one buffer and takes 38 k. It is also plain scalar code
+//! in a fixed order, so the reported eigenvalues are the same bits on every
+//! machine, which faer's runtime-dispatched kernels do not promise.
 //!
 //! Accuracy: the steps are backward stable (balancing scales by powers of
 //! two, which is exact; Householder reflections and QR sweeps are
@@ -22,12 +22,14 @@
 use faer::MatRef;
 
 /// The eigenvalues of the square matrix `a` as `(re, im)` pairs (a complex
-/// pair adjacent, in the order the QR iteration deflates them). `None` if an entry is not finite or the
-/// iteration does not converge (more than [`MAX_SWEEPS`] sweeps for one
-/// eigenvalue).
+/// pair adjacent, in the order the QR iteration deflates them). `None` if
+/// `a` is not square, an entry is not finite, or the iteration does not
+/// converge (more than [`MAX_SWEEPS`] sweeps for one eigenvalue).
 pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
     let n = a.nrows();
-    assert_eq!(n, a.ncols(), "eigenvalues: square matrix");
+    if a.ncols() != n {
+        return None;
+    }
     // row-major working copy
     let mut h = vec![0.0; n * n];
     for i in 0..n {
@@ -504,7 +506,8 @@ mod tests {
     }
 
     #[test]
-    fn not_finite_or_not_convergent_is_none() {
+    fn not_square_or_not_finite_is_none() {
+        assert!(eigenvalues(Mat::<f64>::zeros(2, 3).as_ref()).is_none());
         let mut a = Mat::from_fn(3, 3, |i, j| (i + j) as f64);
         a[(1, 2)] = f64::NAN;
         assert!(eigenvalues(a.as_ref()).is_none());
