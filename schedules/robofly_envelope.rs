@@ -4206,7 +4206,7 @@ pub type MpcWorkspace = gainsched_runtime::AdmmWorkspace<f32, MPC_NV>;
 pub static MPC_INPUT_BLOCKS: [u8; 3] = [1, 1, 1];
 /// Entries of `M`'s diagonal blocks, `sum_b (n_b MPC_HORIZON)^2`: its multiply-adds per iteration.
 pub const MPC_KKT_LEN: usize = 300;
-/// `M = rho (H + rho I)^-1` in scaled coordinates, input-major: its diagonal blocks, each row-major.
+/// `M = rho (H + rho I)^-1` in scaled coordinates, input-major: its diagonal blocks, each as panels of four rows stored column by column (see `gainsched_runtime::Mpc::kkt_inverse`).
 pub static MPC_KKT_INVERSE: [f32; MPC_KKT_LEN] = [
     5.951368e-1f32,
     -1.2299956e-3f32,

@@ -184,7 +184,7 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
         pub static MPC_INPUT_BLOCKS: [u8; #n_blocks] = [#(#blocks),*];
         /// Entries of `M`'s diagonal blocks, `sum_b (n_b MPC_HORIZON)^2`: its multiply-adds per iteration.
         pub const MPC_KKT_LEN: usize = #kkt_len;
-        /// `M = rho (H + rho I)^-1` in scaled coordinates, input-major: its diagonal blocks, each row-major.
+        /// `M = rho (H + rho I)^-1` in scaled coordinates, input-major: its diagonal blocks, each as panels of four rows stored column by column (see `gainsched_runtime::Mpc::kkt_inverse`).
         pub static MPC_KKT_INVERSE: [#ty; MPC_KKT_LEN] = [];
         /// `-(H + rho I)^-1 F`, row-major (`MPC_NV x NX`, rows input-major).
         pub static MPC_STATE_GAIN: [#ty; MPC_NV * NX] = [];

@@ -272,6 +272,18 @@ mod tests {
     use crate::constraints::InputConstraints;
     use crate::project::ProjectionOutcome;
 
+    /// A fixed stream in `[-1, 1)` (SplitMix64).
+    fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        }
+    }
+
     /// Storage for [`robofly`]'s pieces.
     const NO_PIECES: [Piece<f64>; 7] = [Piece {
         mask: 0,
@@ -320,15 +332,8 @@ mod tests {
     fn the_closed_form_is_the_exact_projection() {
         let mut pieces = NO_PIECES;
         let (rows, fast) = robofly(&mut pieces);
-        // a fixed sequence of points at many scales (SplitMix64)
-        let mut state = 0x1234_5678_u64;
-        let mut next = || {
-            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        // a fixed sequence of points at many scales
+        let mut next = uniform(0x1234_5678);
         let (mut moved, mut inside) = (0, 0);
         for size in [10.0, 200.0, 1e3, 1e5].into_iter().cycle().take(20_000) {
             let v = [size * next(), size * next(), size * next()];
@@ -362,13 +367,7 @@ mod tests {
     fn all_stages_at_once_give_the_bits_of_one_at_a_time() {
         let mut pieces = NO_PIECES;
         let (_, fast) = robofly(&mut pieces);
-        let mut state = 0x9e37_u64;
-        let mut next = || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut next = uniform(0x9e37);
         let mut flags = [0usize; 2];
         for n in 0..=2 * LANES + 3 {
             for sample in 0..50 {

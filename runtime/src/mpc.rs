@@ -267,10 +267,11 @@ impl<T, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX, NU, NC
         let Some((nv, _)) = self.dims() else {
             return false;
         };
-        let (Some(m), Some(f)) = (nv.checked_mul(nv), nv.checked_mul(NX)) else {
+        // NV^2 fits: every n_b N <= NV, so neither a block's square nor the
+        // sum of the squares (at most NV^2) below can overflow
+        let (Some(_), Some(f)) = (nv.checked_mul(nv), nv.checked_mul(NX)) else {
             return false;
         };
-        // every n_b N <= NV, so the sum of the squares is at most NV^2
         let (mut inputs, mut entries) = (0usize, 0usize);
         let mut rest = self.input_blocks;
         while let [n_b, tail @ ..] = rest {
@@ -284,7 +285,6 @@ impl<T, const NX: usize, const NU: usize, const NC: usize> Mpc<'_, T, NX, NU, NC
             rest = tail;
         }
         inputs == NU
-            && entries <= m
             && self.kkt_inverse.len() == entries
             && self.state_gain.len() == f
             && self.unconstrained_gain.len() == f

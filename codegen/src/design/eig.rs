@@ -362,15 +362,10 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
-    /// A deterministic pseudo-random stream in [-1, 1).
-    fn lcg(seed: u64) -> impl FnMut() -> f64 {
-        let mut s = seed;
-        move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        }
+    /// A deterministic stream in [-1, 1) (the design's SplitMix64).
+    fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        let mut g = crate::design::mpc::tune::SplitMix::new(seed);
+        move || g.symmetric()
     }
 
     #[test]
@@ -440,7 +435,7 @@ mod tests {
     fn similar_matrices_from_known_spectra() {
         // V diag(blocks) V^-1 with a known spectrum, V well conditioned
         // (identity plus a small random part), sizes 2 to 10
-        let mut rnd = lcg(7);
+        let mut rnd = uniform(7);
         for n in 2..=10 {
             let mut want = Vec::new();
             let mut d = Mat::<f64>::zeros(n, n);
@@ -467,14 +462,14 @@ mod tests {
             let a = &v * &d * &vinv;
             let got = sorted(eigenvalues(a.as_ref()).unwrap());
             let err = distance(&got, &sorted(want));
-            // observed: at most 5.6e-15 over these sizes
+            // observed: at most 1.8e-15 over these sizes
             assert!(err <= 1e-13, "n = {n}: error {err:.3e}");
         }
     }
 
     #[test]
     fn agrees_with_faer_on_random_and_badly_scaled_matrices() {
-        let mut rnd = lcg(11);
+        let mut rnd = uniform(11);
         for trial in 0..300 {
             let n = 1 + trial % 12;
             // graded scaling over ten orders of magnitude on some trials
@@ -498,7 +493,7 @@ mod tests {
             // both are backward stable; eigenvalues of a random matrix are
             // well conditioned, graded ones less so
             let norm = crate::dense::fro(a.as_ref()).max(1.0);
-            // (observed: 1.8e-15 and 2.0e-8 relative to |A|_F)
+            // (observed: 1.7e-15 and 2.5e-8 relative to |A|_F)
             let tol = if graded { 1e-7 } else { 1e-13 } * norm;
             let err = distance(&got, &want);
             assert!(err <= tol, "trial {trial} (n = {n}): {err:.3e}");
