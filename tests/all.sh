@@ -6,6 +6,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# A cold build, as in CI: incremental caches (1.2 GB) and full debug info
+# (most of the 2.9 GB of test dependencies) would only fill the disk; line
+# tables keep file:line in backtraces. A CI run once failed for want of disk.
+export CARGO_INCREMENTAL=0
+export CARGO_PROFILE_DEV_DEBUG=line-tables-only
+
 # each step prints the seconds since the start, to see where CI time goes
 step() { printf '\n== %s (at %d s)\n' "$*" "$SECONDS"; }
 
