@@ -4,7 +4,8 @@
 //! dynamics once per seeded variable gives one exact Jacobian column (no
 //! truncation error, unlike finite differences). The models are written once,
 //! generic over [`Real`], and run on `f64` for simulation and on [`Dual`] for
-//! linearization.
+//! linearization ([`DualN`] carries several directions through one
+//! evaluation).
 
 use std::fmt::Debug;
 use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
@@ -160,6 +161,128 @@ impl Real for Dual {
     fn tan(self) -> Self {
         let t = self.re.tan();
         Self::new(t, self.eps * (1.0 + t * t))
+    }
+}
+
+/// `re + sum_k eps[k] e_k` with every `e_j e_k = 0`: `L` directional
+/// derivatives carried through one evaluation, so the value part (the sines
+/// and cosines of the attitude, say) is computed once per `L` Jacobian
+/// columns instead of once per column.
+///
+/// Each lane performs exactly the operations of a [`Dual`] seeded with that
+/// lane's direction, in the same order (the lanes never mix), so a column
+/// comes out as the same bits as from a one-direction pass.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DualN<const L: usize> {
+    /// Value.
+    pub re: f64,
+    /// Derivatives along the `L` seeded directions.
+    pub eps: [f64; L],
+}
+
+impl<const L: usize> DualN<L> {
+    fn lanes(re: f64, eps: impl FnMut(usize) -> f64) -> Self {
+        Self {
+            re,
+            eps: std::array::from_fn(eps),
+        }
+    }
+}
+
+impl<const L: usize> Add for DualN<L> {
+    type Output = Self;
+    #[inline]
+    fn add(self, o: Self) -> Self {
+        Self::lanes(self.re + o.re, |k| self.eps[k] + o.eps[k])
+    }
+}
+impl<const L: usize> Sub for DualN<L> {
+    type Output = Self;
+    #[inline]
+    fn sub(self, o: Self) -> Self {
+        Self::lanes(self.re - o.re, |k| self.eps[k] - o.eps[k])
+    }
+}
+impl<const L: usize> Mul for DualN<L> {
+    type Output = Self;
+    #[inline]
+    fn mul(self, o: Self) -> Self {
+        Self::lanes(self.re * o.re, |k| self.re * o.eps[k] + self.eps[k] * o.re)
+    }
+}
+impl<const L: usize> Div for DualN<L> {
+    type Output = Self;
+    #[inline]
+    fn div(self, o: Self) -> Self {
+        let inv = 1.0 / o.re;
+        Self::lanes(self.re * inv, |k| {
+            (self.eps[k] * o.re - self.re * o.eps[k]) * inv * inv
+        })
+    }
+}
+impl<const L: usize> Neg for DualN<L> {
+    type Output = Self;
+    #[inline]
+    fn neg(self) -> Self {
+        Self::lanes(-self.re, |k| -self.eps[k])
+    }
+}
+impl<const L: usize> AddAssign for DualN<L> {
+    fn add_assign(&mut self, o: Self) {
+        *self = *self + o;
+    }
+}
+impl<const L: usize> SubAssign for DualN<L> {
+    fn sub_assign(&mut self, o: Self) {
+        *self = *self - o;
+    }
+}
+impl<const L: usize> MulAssign for DualN<L> {
+    fn mul_assign(&mut self, o: Self) {
+        *self = *self * o;
+    }
+}
+impl<const L: usize> DivAssign for DualN<L> {
+    fn div_assign(&mut self, o: Self) {
+        *self = *self / o;
+    }
+}
+impl<const L: usize> num_traits::Zero for DualN<L> {
+    fn zero() -> Self {
+        Self::cst(0.0)
+    }
+    fn is_zero(&self) -> bool {
+        self.re == 0.0 && self.eps.iter().all(|&e| e == 0.0)
+    }
+}
+impl<const L: usize> num_traits::One for DualN<L> {
+    fn one() -> Self {
+        Self::cst(1.0)
+    }
+}
+
+impl<const L: usize> Real for DualN<L> {
+    fn cst(v: f64) -> Self {
+        Self {
+            re: v,
+            eps: [0.0; L],
+        }
+    }
+    fn value(self) -> f64 {
+        self.re
+    }
+    fn sin(self) -> Self {
+        let c = self.re.cos();
+        Self::lanes(self.re.sin(), |k| self.eps[k] * c)
+    }
+    fn cos(self) -> Self {
+        let s = self.re.sin();
+        Self::lanes(self.re.cos(), |k| -self.eps[k] * s)
+    }
+    fn tan(self) -> Self {
+        let t = self.re.tan();
+        let d = 1.0 + t * t;
+        Self::lanes(t, |k| self.eps[k] * d)
     }
 }
 

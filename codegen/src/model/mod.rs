@@ -5,7 +5,7 @@ mod dual;
 mod linear;
 mod robofly;
 
-pub use dual::{Dual, Real};
+pub use dual::{Dual, DualN, Real};
 pub use linear::{Linear, LinearError};
 pub use robofly::{Drag, Robofly, RoboflyParams};
 
@@ -51,32 +51,19 @@ pub fn derivative<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64]) -> Vec<
 }
 
 /// Exact Jacobians `A = df/dx` (nx x nx) and `B = df/du` (nx x nu) at `(x, u)`,
-/// one forward-mode dual pass per column.
+/// by forward-mode dual numbers, [`LANES`] columns per evaluation.
 pub fn jacobians<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64]) -> (Mat<f64>, Mat<f64>) {
     let (n, m) = (model.nx(), model.nu());
     let mut a = Mat::<f64>::zeros(n, n);
     let mut b = Mat::<f64>::zeros(n, m);
-    let mut out = vec![Dual::cst(0.0); n];
-    for j in 0..n + m {
-        let xd: Vec<Dual> = x
-            .iter()
-            .enumerate()
-            .map(|(i, &v)| Dual::new(v, if i == j { 1.0 } else { 0.0 }))
-            .collect();
-        let ud: Vec<Dual> = u
-            .iter()
-            .enumerate()
-            .map(|(i, &v)| Dual::new(v, if n + i == j { 1.0 } else { 0.0 }))
-            .collect();
-        model.eval(&xd, &ud, &mut out);
-        for (i, o) in out.iter().enumerate() {
-            if j < n {
-                a[(i, j)] = o.eps;
-            } else {
-                b[(i, j - n)] = o.eps;
-            }
+    let vars: Vec<usize> = (0..n + m).collect();
+    columns::<M, LANES>(model, x, u, &vars, false, |c, i, d| {
+        if c < n {
+            a[(i, c)] = d;
+        } else {
+            b[(i, c - n)] = d;
         }
-    }
+    });
     (a, b)
 }
 
@@ -99,32 +86,66 @@ pub fn extended_jacobian_columns<M: Dynamics + ?Sized>(
     u: &[f64],
     vars: &[usize],
 ) -> Mat<f64> {
+    let rows = model.nx() + model.output_names().len();
+    let mut j = Mat::<f64>::zeros(rows, vars.len());
+    columns::<M, LANES>(model, x, u, vars, true, |c, i, d| j[(i, c)] = d);
+    j
+}
+
+/// Directions per dual evaluation: RoboFly's 13 Jacobian columns take four
+/// evaluations instead of 13, its trims' three free variables one. Wider
+/// lanes measured more instructions (2, 4, 8 lanes: 336, 329, 338 M for the
+/// 21 x 21 envelope under callgrind; 333 M with one direction per pass).
+pub const LANES: usize = 4;
+
+/// Jacobian columns `vars` (variable `v < nx` is state `v`, else input `v -
+/// nx`), `L` per evaluation: `put(column, row, derivative)` for the state
+/// derivatives' rows, then the outputs' when `outputs` is set. Every column
+/// is the same bits as a one-direction [`Dual`] pass (see [`DualN`]).
+fn columns<M: Dynamics + ?Sized, const L: usize>(
+    model: &M,
+    x: &[f64],
+    u: &[f64],
+    vars: &[usize],
+    outputs: bool,
+    mut put: impl FnMut(usize, usize, f64),
+) {
     let n = model.nx();
-    let no = model.output_names().len();
-    let mut j = Mat::<f64>::zeros(n + no, vars.len());
-    let mut out = vec![Dual::cst(0.0); n];
-    let mut outputs = vec![Dual::cst(0.0); no];
-    let mut xd: Vec<Dual> = x.iter().map(|&v| Dual::cst(v)).collect();
-    let mut ud: Vec<Dual> = u.iter().map(|&v| Dual::cst(v)).collect();
-    for (c, &v) in vars.iter().enumerate() {
-        let seed = |d: &mut Dual, on: bool| d.eps = if on { 1.0 } else { 0.0 };
-        if v < n {
-            seed(&mut xd[v], true);
-        } else {
-            seed(&mut ud[v - n], true);
+    let no = if outputs {
+        model.output_names().len()
+    } else {
+        0
+    };
+    let mut xd: Vec<DualN<L>> = x.iter().map(|&v| DualN::cst(v)).collect();
+    let mut ud: Vec<DualN<L>> = u.iter().map(|&v| DualN::cst(v)).collect();
+    let mut out = vec![DualN::<L>::cst(0.0); n + no];
+    for (chunk_no, chunk) in vars.chunks(L).enumerate() {
+        let mut seed = |lane: usize, v: usize, on: f64| {
+            if v < n {
+                xd[v].eps[lane] = on;
+            } else {
+                ud[v - n].eps[lane] = on;
+            }
+        };
+        for (lane, &v) in chunk.iter().enumerate() {
+            seed(lane, v, 1.0);
         }
-        model.eval(&xd, &ud, &mut out);
-        model.eval_outputs(&xd, &ud, &out, &mut outputs);
-        for (i, o) in out.iter().chain(outputs.iter()).enumerate() {
-            j[(i, c)] = o.eps;
+        let (fx, fo) = out.split_at_mut(n);
+        model.eval(&xd, &ud, fx);
+        if outputs {
+            model.eval_outputs(&xd, &ud, fx, fo);
         }
-        if v < n {
-            seed(&mut xd[v], false);
-        } else {
-            seed(&mut ud[v - n], false);
+        for (lane, &v) in chunk.iter().enumerate() {
+            for (i, o) in out.iter().enumerate() {
+                put(chunk_no * L + lane, i, o.eps[lane]);
+            }
+            if v < n {
+                xd[v].eps[lane] = 0.0;
+            } else {
+                ud[v - n].eps[lane] = 0.0;
+            }
         }
     }
-    j
 }
 
 /// The built-in models.
@@ -177,6 +198,55 @@ impl Dynamics for Model {
         match self {
             Model::Robofly(m) => m.eval_outputs(x, u, xdot, out),
             Model::Linear(m) => m.eval_outputs(x, u, xdot, out),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::design::mpc::tune::SplitMix;
+
+    /// One [`Dual`] pass per column: the reference the lanes must match.
+    fn one_direction(model: &Robofly, x: &[f64], u: &[f64], v: usize) -> Vec<f64> {
+        let n = model.nx();
+        let seed = |i: usize, w: f64| Dual::new(w, if i == v { 1.0 } else { 0.0 });
+        let xd: Vec<Dual> = x.iter().enumerate().map(|(i, &w)| seed(i, w)).collect();
+        let ud: Vec<Dual> = u.iter().enumerate().map(|(i, &w)| seed(n + i, w)).collect();
+        let mut out = vec![Dual::cst(0.0); n];
+        let mut outputs = vec![Dual::cst(0.0); model.output_names().len()];
+        model.eval(&xd, &ud, &mut out);
+        model.eval_outputs(&xd, &ud, &out, &mut outputs);
+        out.iter().chain(&outputs).map(|d| d.eps).collect()
+    }
+
+    #[test]
+    fn lanes_give_the_bits_of_one_direction_passes() {
+        let model = Robofly::default();
+        let (n, m) = (model.nx(), model.nu());
+        let mut rng = SplitMix::new(7);
+        for _ in 0..50 {
+            let x: Vec<f64> = (0..n).map(|_| 0.5 * rng.symmetric()).collect();
+            let u: Vec<f64> = (0..m).map(|_| 100.0 + 100.0 * rng.symmetric()).collect();
+            // every column, a subset in a scrambled order, and one column
+            let all: Vec<usize> = (0..n + m).collect();
+            for vars in [all, vec![12, 3, 7, 0, 11], vec![5]] {
+                let j = extended_jacobian_columns(&model, &x, &u, &vars);
+                for (c, &v) in vars.iter().enumerate() {
+                    let want = one_direction(&model, &x, &u, v);
+                    for (i, w) in want.iter().enumerate() {
+                        assert_eq!(j[(i, c)].to_bits(), w.to_bits(), "row {i}, variable {v}");
+                    }
+                }
+            }
+            let (a, b) = jacobians(&model, &x, &u);
+            for v in 0..n + m {
+                let want = one_direction(&model, &x, &u, v);
+                for i in 0..n {
+                    let got = if v < n { a[(i, v)] } else { b[(i, v - n)] };
+                    assert_eq!(got.to_bits(), want[i].to_bits(), "row {i}, variable {v}");
+                }
+            }
         }
     }
 }
