@@ -61,6 +61,12 @@ impl Real for f64 {
     }
 }
 
+/// `d(a b) = a db + da b`, the one formula both dual types use.
+#[inline(always)]
+fn product_rule(a: f64, da: f64, b: f64, db: f64) -> f64 {
+    a * db + da * b
+}
+
 /// `re + eps * e`, with `e^2 = 0`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Dual {
@@ -92,7 +98,7 @@ impl Sub for Dual {
 impl Mul for Dual {
     type Output = Self;
     fn mul(self, o: Self) -> Self {
-        Self::new(self.re * o.re, self.re * o.eps + self.eps * o.re)
+        Self::new(self.re * o.re, product_rule(self.re, self.eps, o.re, o.eps))
     }
 }
 impl Div for Dual {
@@ -207,7 +213,9 @@ impl<const L: usize> Mul for DualN<L> {
     type Output = Self;
     #[inline]
     fn mul(self, o: Self) -> Self {
-        Self::lanes(self.re * o.re, |k| self.re * o.eps[k] + self.eps[k] * o.re)
+        Self::lanes(self.re * o.re, |k| {
+            product_rule(self.re, self.eps[k], o.re, o.eps[k])
+        })
     }
 }
 impl<const L: usize> Div for DualN<L> {
