@@ -8,7 +8,9 @@
 //! AVX2/AVX-512/FMA paths at run time, which changes the last bits; we use faer
 //! for its matrix type and for the decompositions that only *certify* a result
 //! (singular values, symmetric eigenvalues), never for numbers that are
-//! emitted. General spectra come from [`crate::design::eig`].
+//! emitted. General spectra come from [`crate::design::eig`]; the models'
+//! trigonometric functions from the portable `libm` crate, not the platform's
+//! C library (see [`crate::model::Real`]).
 //!
 //! Matrices are faer's column-major [`Mat<f64>`]; the inner loops run down
 //! contiguous columns so the compiler can vectorize them without reassociating.

@@ -182,11 +182,14 @@ fn expm_sized<S: dense::Size>(size: S, m: &[f64], norm: f64) -> Result<Vec<f64>,
         let u = mul(m, &u_even);
         return rational(u, v);
     }
-    let s = if norm > THETA13 {
-        (norm / THETA13).log2().ceil() as i32
-    } else {
-        0
-    };
+    // s = ceil(log2(norm / theta13)), found by doubling in exact arithmetic
+    // (a platform's log2 may round either way at a power of two)
+    let ratio = norm / THETA13;
+    let (mut s, mut pow) = (0i32, 1.0f64);
+    while ratio > pow {
+        s += 1;
+        pow *= 2.0;
+    }
     let scale = 0.5f64.powi(s);
     let a: Vec<f64> = m.iter().map(|v| scale * v).collect();
     let a2 = mul(&a, &a);

@@ -10,7 +10,14 @@
 use std::fmt::Debug;
 use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
-/// The scalar operations the models use: implemented by `f64` and [`Dual`].
+/// The scalar operations the models use: implemented by `f64`, [`Dual`] and
+/// [`DualN`].
+///
+/// `sin`, `cos` and `tan` of the value come from the `libm` crate (a Rust
+/// port of musl's, in plain arithmetic), not from the platform's C library:
+/// glibc, musl and macOS give different last bits on some arguments, and
+/// glibc chooses an FMA variant at run time on CPUs with FMA, so a trim (and
+/// every table after it) could depend on the machine that generated it.
 ///
 /// The arithmetic and `num_traits` bounds are those nalgebra needs to build
 /// `Vector3<T>`/`Matrix3<T>` expressions over the scalar.
@@ -51,13 +58,13 @@ impl Real for f64 {
         self
     }
     fn sin(self) -> Self {
-        f64::sin(self)
+        libm::sin(self)
     }
     fn cos(self) -> Self {
-        f64::cos(self)
+        libm::cos(self)
     }
     fn tan(self) -> Self {
-        f64::tan(self)
+        libm::tan(self)
     }
 }
 
@@ -159,13 +166,13 @@ impl Real for Dual {
         self.re
     }
     fn sin(self) -> Self {
-        Self::new(self.re.sin(), self.eps * self.re.cos())
+        Self::new(libm::sin(self.re), self.eps * libm::cos(self.re))
     }
     fn cos(self) -> Self {
-        Self::new(self.re.cos(), -self.eps * self.re.sin())
+        Self::new(libm::cos(self.re), -self.eps * libm::sin(self.re))
     }
     fn tan(self) -> Self {
-        let t = self.re.tan();
+        let t = libm::tan(self.re);
         Self::new(t, self.eps * (1.0 + t * t))
     }
 }
@@ -280,15 +287,15 @@ impl<const L: usize> Real for DualN<L> {
         self.re
     }
     fn sin(self) -> Self {
-        let c = self.re.cos();
-        Self::lanes(self.re.sin(), |k| self.eps[k] * c)
+        let c = libm::cos(self.re);
+        Self::lanes(libm::sin(self.re), |k| self.eps[k] * c)
     }
     fn cos(self) -> Self {
-        let s = self.re.sin();
-        Self::lanes(self.re.cos(), |k| -self.eps[k] * s)
+        let s = libm::sin(self.re);
+        Self::lanes(libm::cos(self.re), |k| -self.eps[k] * s)
     }
     fn tan(self) -> Self {
-        let t = self.re.tan();
+        let t = libm::tan(self.re);
         let d = 1.0 + t * t;
         Self::lanes(t, |k| self.eps[k] * d)
     }
