@@ -15,7 +15,7 @@ use crate::design::TimeDomain;
 use crate::linearize::{linearize, zoh};
 use crate::model::Dynamics;
 use crate::spec::{ModelSpec, Spec};
-use crate::trim::{trim, TrimPoint};
+use crate::trim::{trim, TrimPoint, TrimSpec};
 use faer::Mat;
 use rayon::prelude::*;
 
@@ -143,9 +143,23 @@ struct Trimmed {
     remaining: Vec<(String, f64)>,
 }
 
+/// Sets the scheduling variables of `ts` to `values` (the keys are cloned
+/// only the first time: every grid point reuses one spec).
+fn set_scheduling(ts: &mut TrimSpec, spec: &Spec, values: &[f64]) {
+    for (ax, &v) in spec.axes.iter().zip(values) {
+        match ts.values.get_mut(&ax.variable) {
+            Some(slot) => *slot = v,
+            None => {
+                ts.values.insert(ax.variable.clone(), v);
+            }
+        }
+    }
+}
+
 fn trim_line(spec: &Spec, line: &[Vec<usize>]) -> Vec<Result<Trimmed, PointFailure>> {
     let mut out = Vec::with_capacity(line.len());
     let mut warm: Option<Vec<f64>> = None;
+    let mut ts = spec.trim.clone();
     for idx in line {
         let values: Vec<f64> = spec
             .axes
@@ -156,10 +170,7 @@ fn trim_line(spec: &Spec, line: &[Vec<usize>]) -> Vec<Result<Trimmed, PointFailu
         let lbl = label(spec, &values);
         let r = match &spec.model {
             ModelSpec::Nonlinear(model) => {
-                let mut ts = spec.trim.clone();
-                for (ax, v) in spec.axes.iter().zip(&values) {
-                    ts.values.insert(ax.variable.clone(), *v);
-                }
+                set_scheduling(&mut ts, spec, &values);
                 trim(model, &ts, &lbl, warm.as_deref())
                     .map(|tp: TrimPoint| {
                         warm = Some(tp.free_values.clone());
@@ -335,7 +346,7 @@ fn midpoint_checks(
     let cells = node_indices(&cell_dims);
     let results: Vec<Result<MidpointCheck, PointFailure>> = cells
         .par_iter()
-        .map(|cell| {
+        .map_init(|| spec.trim.clone(), |ts, cell| {
             // corners of the cell (axes with one breakpoint contribute one)
             let mut corners = vec![0usize];
             for (d, &c) in cell.iter().enumerate() {
@@ -381,14 +392,11 @@ fn midpoint_checks(
             };
             let (x, u) = match &spec.model {
                 ModelSpec::Nonlinear(model) => {
-                    let mut ts = spec.trim.clone();
-                    for (ax, v) in spec.axes.iter().zip(&values) {
-                        ts.values.insert(ax.variable.clone(), *v);
-                    }
+                    set_scheduling(ts, spec, &values);
                     let warm: Vec<f64> = avg(&|n: &NodeResult| {
                         free_values(spec, model, n)
                     });
-                    let tp = trim(model, &ts, &lbl, Some(&warm)).map_err(|e| fail(format!("no trim: {e}")))?;
+                    let tp = trim(model, ts, &lbl, Some(&warm)).map_err(|e| fail(format!("no trim: {e}")))?;
                     (tp.x, tp.u)
                 }
                 ModelSpec::Linear(_) => (vec![0.0; spec.states.len()], vec![0.0; spec.inputs.len()]),
