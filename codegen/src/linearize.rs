@@ -49,14 +49,17 @@ pub fn zoh(
     }
     let (n, m) = (a.nrows(), b.ncols());
     let t = 1.0 / rate_hz;
-    let aug = Mat::from_fn(n + m, n + m, |i, j| match (i < n, j < n) {
-        (true, true) => a[(i, j)] * t,
-        (true, false) => b[(i, j - n)] * t,
-        _ => 0.0,
-    });
-    let e = expm(aug.as_ref())?;
-    let ad = Mat::from_fn(n, n, |i, j| e[(i, j)]);
-    let bd = Mat::from_fn(n, m, |i, j| e[(i, n + j)]);
+    // [[A T, B T], [0, 0]], column-major
+    let nn = n + m;
+    let mut aug = vec![0.0; nn * nn];
+    for (j, col) in aug.chunks_exact_mut(nn).enumerate() {
+        for (i, v) in col[..n].iter_mut().enumerate() {
+            *v = if j < n { a[(i, j)] } else { b[(i, j - n)] } * t;
+        }
+    }
+    let e = expm_raw(&aug, nn)?;
+    let ad = Mat::from_fn(n, n, |i, j| e[j * nn + i]);
+    let bd = Mat::from_fn(n, m, |i, j| e[(n + j) * nn + i]);
     Ok((ad, bd))
 }
 
@@ -119,21 +122,41 @@ const THETA13: f64 = 5.371920351148152;
 /// matrix, so every block sees the same operations as in the undivided
 /// computation.
 pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>, DiscretizeError> {
-    expm_blocks(m, &crate::design::blocks::of_matrix(m))
+    let n = m.nrows();
+    let raw: Vec<f64> = (0..n)
+        .flat_map(|j| (0..n).map(move |i| m[(i, j)]))
+        .collect();
+    let e = expm_raw(&raw, n)?;
+    Ok(Mat::from_fn(n, n, |i, j| e[j * n + i]))
 }
 
-/// [`expm`] over given blocks (a partition of the indices that decouples `m`).
-fn expm_blocks(m: MatRef<'_, f64>, parts: &[Vec<usize>]) -> Result<Mat<f64>, DiscretizeError> {
-    use crate::design::blocks;
-    let n = m.nrows();
-    let norm = (0..n)
-        .map(|j| (0..n).map(|i| m[(i, j)].abs()).sum::<f64>())
+/// [`expm`] of the column-major `n x n` buffer `m`, block by block.
+fn expm_raw(m: &[f64], n: usize) -> Result<Vec<f64>, DiscretizeError> {
+    let parts =
+        crate::design::blocks::components(n, |i, j| m[j * n + i] != 0.0 || m[i * n + j] != 0.0);
+    expm_blocks(m, n, &parts)
+}
+
+/// [`expm_raw`] over given blocks (a partition of the indices that
+/// decouples `m`).
+fn expm_blocks(m: &[f64], n: usize, parts: &[Vec<usize>]) -> Result<Vec<f64>, DiscretizeError> {
+    let norm = m
+        .chunks_exact(n.max(1))
+        .map(|col| col.iter().map(|v| v.abs()).sum::<f64>())
         .fold(0.0, f64::max);
-    let mut out = Mat::<f64>::zeros(n, n);
+    let mut out = vec![0.0; n * n];
     for b in parts {
-        let raw = blocks::gather(m, b);
+        let raw: Vec<f64> = b
+            .iter()
+            .flat_map(|&j| b.iter().map(move |&i| m[j * n + i]))
+            .collect();
         let r = dense::by_size!(b.len(), expm_sized(&raw, norm))?;
-        blocks::scatter(&mut out, b, &r);
+        let k = b.len();
+        for (jj, &j) in b.iter().enumerate() {
+            for (ii, &i) in b.iter().enumerate() {
+                out[j * n + i] = r[jj * k + ii];
+            }
+        }
     }
     Ok(out)
 }
@@ -165,10 +188,16 @@ fn expm_sized<S: dense::Size>(size: S, m: &[f64], norm: f64) -> Result<Vec<f64>,
     };
     if let Some((_, b)) = THETA.iter().find(|(theta, _)| norm <= *theta) {
         // powers I, A^2, A^4, ...; U = A sum_odd b_k A^(k-1), V = sum_even b_k A^k
+        // I, A^2, A^4, ...: A^2 itself is not multiplied by I (the product
+        // would give the same bits, but costs an n^3 product)
         let a2 = mul(m, m);
         let mut powers = vec![id];
         for k in 1..b.len() / 2 {
-            let next = mul(&powers[k - 1], &a2);
+            let next = if k == 1 {
+                a2.clone()
+            } else {
+                mul(&powers[k - 1], &a2)
+            };
             powers.push(next);
         }
         let mut u_even = vec![0.0; n * n];
@@ -300,12 +329,20 @@ mod tests {
             });
             let parts = crate::design::blocks::of_matrix(m.as_ref());
             assert_eq!(parts.len(), 2);
-            let split = expm_blocks(m.as_ref(), &parts).unwrap();
-            let whole = expm_blocks(m.as_ref(), &[(0..5).collect()]).unwrap();
+            let mr = m.as_ref();
+            let raw: Vec<f64> = (0..5)
+                .flat_map(|j| (0..5).map(move |i| mr[(i, j)]))
+                .collect();
+            let split = expm_blocks(&raw, 5, &parts).unwrap();
+            let whole = expm_blocks(&raw, 5, &[(0..5).collect()]).unwrap();
+            assert_eq!(
+                expm(m.as_ref()).unwrap(),
+                Mat::from_fn(5, 5, |i, j| split[j * 5 + i])
+            );
             for i in 0..5 {
                 for j in 0..5 {
                     // same bits, up to the sign of an exact zero between blocks
-                    let (x, y) = (split[(i, j)], whole[(i, j)]);
+                    let (x, y) = (split[j * 5 + i], whole[j * 5 + i]);
                     assert!(
                         x.to_bits() == y.to_bits() || (x == 0.0 && y == 0.0),
                         "s = {s}"
