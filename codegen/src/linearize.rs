@@ -132,24 +132,21 @@ pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>, DiscretizeError> {
 
 /// [`expm`] of the column-major `n x n` buffer `m`, block by block.
 fn expm_raw(m: &[f64], n: usize) -> Result<Vec<f64>, DiscretizeError> {
-    let parts =
-        crate::design::blocks::components(n, |i, j| m[j * n + i] != 0.0 || m[i * n + j] != 0.0);
+    let parts = crate::design::blocks::of_matrix(MatRef::from_column_major_slice(m, n, n));
     expm_blocks(m, n, &parts)
 }
 
 /// [`expm_raw`] over given blocks (a partition of the indices that
 /// decouples `m`).
 fn expm_blocks(m: &[f64], n: usize, parts: &[Vec<usize>]) -> Result<Vec<f64>, DiscretizeError> {
+    use crate::design::blocks;
     let norm = m
         .chunks_exact(n.max(1))
         .map(|col| col.iter().map(|v| v.abs()).sum::<f64>())
         .fold(0.0, f64::max);
     let mut out = vec![0.0; n * n];
     for b in parts {
-        let raw: Vec<f64> = b
-            .iter()
-            .flat_map(|&j| b.iter().map(move |&i| m[j * n + i]))
-            .collect();
+        let raw = blocks::gather(MatRef::from_column_major_slice(m, n, n), b);
         let r = dense::by_size!(b.len(), expm_sized(&raw, norm))?;
         let k = b.len();
         for (jj, &j) in b.iter().enumerate() {
@@ -187,9 +184,8 @@ fn expm_sized<S: dense::Size>(size: S, m: &[f64], norm: f64) -> Result<Vec<f64>,
         Ok(x)
     };
     if let Some((_, b)) = THETA.iter().find(|(theta, _)| norm <= *theta) {
-        // powers I, A^2, A^4, ...; U = A sum_odd b_k A^(k-1), V = sum_even b_k A^k
-        // I, A^2, A^4, ...: A^2 itself is not multiplied by I (the product
-        // would give the same bits, but costs an n^3 product)
+        // powers I, A^2, A^4, ... (A^2 is not multiplied by I: the same bits
+        // for an n^3 product); U = A sum_odd b_k A^(k-1), V = sum_even b_k A^k
         let a2 = mul(m, m);
         let mut powers = vec![id];
         for k in 1..b.len() / 2 {

@@ -119,16 +119,21 @@ fn columns<M: Dynamics + ?Sized, const L: usize>(
     let mut xd: Vec<DualN<L>> = x.iter().map(|&v| DualN::cst(v)).collect();
     let mut ud: Vec<DualN<L>> = u.iter().map(|&v| DualN::cst(v)).collect();
     let mut out = vec![DualN::<L>::cst(0.0); n + no];
+    // the direction of lane `lane` along variable `v`: 1 to seed, 0 to clear
+    fn seed<const L: usize>(
+        xd: &mut [DualN<L>],
+        ud: &mut [DualN<L>],
+        v: usize,
+        lane: usize,
+        d: f64,
+    ) {
+        let n = xd.len();
+        let var = if v < n { &mut xd[v] } else { &mut ud[v - n] };
+        var.eps[lane] = d;
+    }
     for (chunk_no, chunk) in vars.chunks(L).enumerate() {
-        let mut seed = |lane: usize, v: usize, on: f64| {
-            if v < n {
-                xd[v].eps[lane] = on;
-            } else {
-                ud[v - n].eps[lane] = on;
-            }
-        };
         for (lane, &v) in chunk.iter().enumerate() {
-            seed(lane, v, 1.0);
+            seed(&mut xd, &mut ud, v, lane, 1.0);
         }
         let (fx, fo) = out.split_at_mut(n);
         model.eval(&xd, &ud, fx);
@@ -139,11 +144,7 @@ fn columns<M: Dynamics + ?Sized, const L: usize>(
             for (i, o) in out.iter().enumerate() {
                 put(chunk_no * L + lane, i, o.eps[lane]);
             }
-            if v < n {
-                xd[v].eps[lane] = 0.0;
-            } else {
-                ud[v - n].eps[lane] = 0.0;
-            }
+            seed(&mut xd, &mut ud, v, lane, 0.0);
         }
     }
 }
