@@ -163,34 +163,7 @@ pub mod sq {
     /// without changing the order of the operations.
     #[inline(always)]
     pub fn mul(n: usize, a: &[f64], b: &[f64], c: &mut [f64]) {
-        for (cj, bj) in c.chunks_exact_mut(n).zip(b.chunks_exact(n)) {
-            cj.fill(0.0);
-            let mut k = 0;
-            while k + 4 <= n {
-                let (b0, b1, b2, b3) = (bj[k], bj[k + 1], bj[k + 2], bj[k + 3]);
-                let a0 = &a[k * n..(k + 1) * n];
-                let a1 = &a[(k + 1) * n..(k + 2) * n];
-                let a2 = &a[(k + 2) * n..(k + 3) * n];
-                let a3 = &a[(k + 3) * n..(k + 4) * n];
-                let cj = &mut cj[..n];
-                for i in 0..n {
-                    let mut t = cj[i];
-                    t += a0[i] * b0;
-                    t += a1[i] * b1;
-                    t += a2[i] * b2;
-                    t += a3[i] * b3;
-                    cj[i] = t;
-                }
-                k += 4;
-            }
-            while k < n {
-                let bk = bj[k];
-                for (ci, x) in cj.iter_mut().zip(&a[k * n..(k + 1) * n]) {
-                    *ci += x * bk;
-                }
-                k += 1;
-            }
-        }
+        super::raw::mul(n, n, a, b, c);
     }
 
     /// [`mul`] for a size known at compile time, on arrays so that the
@@ -230,11 +203,7 @@ pub mod sq {
 
     /// `out = a^T`.
     pub fn transpose(n: usize, a: &[f64], out: &mut [f64]) {
-        for j in 0..n {
-            for i in 0..n {
-                out[i * n + j] = a[j * n + i];
-            }
-        }
+        super::raw::transpose(n, n, a, out);
     }
 
     /// `out = ((a + b) + (a + b)^T) / 2`, entry by entry as
@@ -329,6 +298,155 @@ pub mod sq {
         }
         s
     }
+}
+
+/// Kernels on contiguous column-major slices of any shape, with the
+/// operations of the matrix functions above in the same order (the same
+/// bits), for the per-node code of the design stage: a faer matrix is an
+/// aligned allocation (`posix_memalign` under glibc, about a thousand
+/// instructions), and a Riccati check made of matrix expressions allocated
+/// dozens of them per grid node.
+pub mod raw {
+    /// `c = a * b` for `a` with `n` rows and `p` columns and `b` with `p`
+    /// rows (`c` has `n` rows and as many columns as `b`): the order of
+    /// [`super::mul`].
+    #[inline(always)]
+    pub fn mul(n: usize, p: usize, a: &[f64], b: &[f64], c: &mut [f64]) {
+        if n == 0 || p == 0 {
+            c.fill(0.0);
+            return;
+        }
+        for (cj, bj) in c.chunks_exact_mut(n).zip(b.chunks_exact(p)) {
+            cj.fill(0.0);
+            let mut k = 0;
+            while k + 4 <= p {
+                let (b0, b1, b2, b3) = (bj[k], bj[k + 1], bj[k + 2], bj[k + 3]);
+                let a0 = &a[k * n..(k + 1) * n];
+                let a1 = &a[(k + 1) * n..(k + 2) * n];
+                let a2 = &a[(k + 2) * n..(k + 3) * n];
+                let a3 = &a[(k + 3) * n..(k + 4) * n];
+                let cj = &mut cj[..n];
+                for i in 0..n {
+                    let mut t = cj[i];
+                    t += a0[i] * b0;
+                    t += a1[i] * b1;
+                    t += a2[i] * b2;
+                    t += a3[i] * b3;
+                    cj[i] = t;
+                }
+                k += 4;
+            }
+            while k < p {
+                let bk = bj[k];
+                for (ci, x) in cj.iter_mut().zip(&a[k * n..(k + 1) * n]) {
+                    *ci += x * bk;
+                }
+                k += 1;
+            }
+        }
+    }
+
+    /// `out = a^T` for `a` with `rows` rows and `cols` columns.
+    pub fn transpose(rows: usize, cols: usize, a: &[f64], out: &mut [f64]) {
+        for j in 0..cols {
+            for i in 0..rows {
+                out[i * cols + j] = a[j * rows + i];
+            }
+        }
+    }
+
+    /// `x <- (x + x^T) / 2` for square `x` with `n` rows: the order of
+    /// [`super::symmetrize`].
+    pub fn symmetrize(n: usize, x: &mut [f64]) {
+        for j in 0..n {
+            for i in 0..j {
+                let v = 0.5 * (x[j * n + i] + x[i * n + j]);
+                x[j * n + i] = v;
+                x[i * n + j] = v;
+            }
+        }
+    }
+
+    /// The Frobenius norm, summed in storage (column-major) order like
+    /// [`super::fro`].
+    pub fn fro(x: &[f64]) -> f64 {
+        x.iter().fold(0.0, |s, v| s + v * v).sqrt()
+    }
+
+    /// A contiguous column-major copy of `m`.
+    pub fn copy(m: faer::MatRef<'_, f64>, out: &mut [f64]) {
+        let r = m.nrows();
+        for j in 0..m.ncols() {
+            for i in 0..r {
+                out[j * r + i] = m[(i, j)];
+            }
+        }
+    }
+
+    /// Splits `buf` into consecutive pieces of the given lengths.
+    pub fn carve<const K: usize>(mut buf: &mut [f64], lens: [usize; K]) -> [&mut [f64]; K] {
+        lens.map(|len| {
+            let (head, tail) = std::mem::take(&mut buf).split_at_mut(len);
+            buf = tail;
+            head
+        })
+    }
+}
+
+/// Reusable buffers for the design stage's per-node temporaries.
+///
+/// A grid node's trim, ZOH, Riccati solve and checks need a few dozen small
+/// work buffers; taking them from the system allocator (glibc's `calloc`
+/// and `free`, a few hundred instructions each) cost about a fifth of the
+/// pipeline. [`take`] hands out a zeroed buffer, reusing one that [`give`]
+/// returned on the same thread (each rayon worker keeps its own), so the
+/// contents never depend on the thread or on earlier work.
+pub mod pool {
+    use std::cell::RefCell;
+
+    /// Buffers kept per thread at most.
+    const KEEP: usize = 64;
+
+    thread_local! {
+        static FREE: RefCell<Vec<Vec<f64>>> = const { RefCell::new(Vec::new()) };
+    }
+
+    /// A buffer of `len` zeros.
+    pub fn take(len: usize) -> Vec<f64> {
+        let mut v = FREE.with(|f| f.borrow_mut().pop()).unwrap_or_default();
+        v.clear();
+        v.resize(len, 0.0);
+        v
+    }
+
+    /// Returns `v` for reuse by [`take`] on this thread.
+    pub fn give(v: Vec<f64>) {
+        FREE.with(|f| {
+            let mut f = f.borrow_mut();
+            if f.len() < KEEP {
+                f.push(v);
+            }
+        });
+    }
+}
+
+/// `A - B K` as a contiguous column-major `n x n` buffer: the bits of
+/// `&a.to_owned() - &mul(b, k)`. The buffer comes from [`pool`]; give it
+/// back when done.
+pub fn closed_loop(a: MatRef<'_, f64>, b: MatRef<'_, f64>, k: MatRef<'_, f64>) -> Vec<f64> {
+    let (n, m) = (a.nrows(), b.ncols());
+    let mut acl = pool::take(n * n);
+    let mut buf = pool::take(n * n + 2 * n * m);
+    let [bc, kc, bk] = raw::carve(&mut buf, [n * m, m * n, n * n]);
+    raw::copy(b, bc);
+    raw::copy(k, kc);
+    raw::mul(n, m, bc, kc, bk);
+    raw::copy(a, &mut acl);
+    for (x, y) in acl.iter_mut().zip(bk.iter()) {
+        *x -= y;
+    }
+    pool::give(buf);
+    acl
 }
 
 /// A matrix dimension, known at compile time ([`Fixed`]) or not ([`Dyn`]).

@@ -60,6 +60,7 @@ pub fn zoh(
     let e = expm_raw(&aug, nn)?;
     let ad = Mat::from_fn(n, n, |i, j| e[j * nn + i]);
     let bd = Mat::from_fn(n, m, |i, j| e[(n + j) * nn + i]);
+    dense::pool::give(e);
     Ok((ad, bd))
 }
 
@@ -144,7 +145,7 @@ fn expm_blocks(m: &[f64], n: usize, parts: &[Vec<usize>]) -> Result<Vec<f64>, Di
         .chunks_exact(n.max(1))
         .map(|col| col.iter().map(|v| v.abs()).sum::<f64>())
         .fold(0.0, f64::max);
-    let mut out = vec![0.0; n * n];
+    let mut out = dense::pool::take(n * n);
     for b in parts {
         let raw = blocks::gather(MatRef::from_column_major_slice(m, n, n), b);
         let r = dense::by_size!(b.len(), expm_sized(&raw, norm))?;
@@ -154,6 +155,7 @@ fn expm_blocks(m: &[f64], n: usize, parts: &[Vec<usize>]) -> Result<Vec<f64>, Di
                 out[j * n + i] = r[jj * k + ii];
             }
         }
+        dense::pool::give(r);
     }
     Ok(out)
 }
@@ -162,49 +164,67 @@ fn expm_blocks(m: &[f64], n: usize, parts: &[Vec<usize>]) -> Result<Vec<f64>, Di
 /// [`dense::Size`]: small sizes run unrolled kernels, same arithmetic);
 /// `norm` is the 1-norm that picks the degree and the scaling.
 fn expm_sized<S: dense::Size>(size: S, m: &[f64], norm: f64) -> Result<Vec<f64>, DiscretizeError> {
+    use dense::pool;
     let n = size.get();
-    let mut id = vec![0.0; n * n];
+    let mut id = pool::take(n * n);
     for i in 0..n {
         id[i * n + i] = 1.0;
     }
     let mul = |a: &[f64], b: &[f64]| {
-        let mut c = vec![0.0; n * n];
+        let mut c = pool::take(n * n);
         size.mul(a, b, &mut c);
         c
     };
+    // (V - U)^-1 (V + U); gives back u and v
     let rational = |u: Vec<f64>, v: Vec<f64>| -> Result<Vec<f64>, DiscretizeError> {
-        let p: Vec<f64> = v.iter().zip(&u).map(|(v, u)| v + u).collect();
-        let q: Vec<f64> = v.iter().zip(&u).map(|(v, u)| v - u).collect();
+        let mut p = pool::take(n * n);
+        let mut q = pool::take(n * n);
+        for (((p, q), v), u) in p.iter_mut().zip(q.iter_mut()).zip(&v).zip(&u) {
+            *p = v + u;
+            *q = v - u;
+        }
+        pool::give(u);
+        pool::give(v);
         let mut lu = Lu::identity(n);
-        size.factor(&mut lu, &q)
-            .map_err(|_| DiscretizeError::Singular)?;
-        let mut x = p;
-        let mut scratch = vec![0.0; n];
-        size.solve(&lu, &mut x, &mut scratch);
-        Ok(x)
+        let factored = size.factor(&mut lu, &q);
+        pool::give(q);
+        if factored.is_err() {
+            pool::give(p);
+            return Err(DiscretizeError::Singular);
+        }
+        let mut scratch = pool::take(n);
+        size.solve(&lu, &mut p, &mut scratch);
+        pool::give(scratch);
+        Ok(p)
     };
     if let Some((_, b)) = THETA.iter().find(|(theta, _)| norm <= *theta) {
         // powers I, A^2, A^4, ... (A^2 is not multiplied by I: the same bits
         // for an n^3 product); U = A sum_odd b_k A^(k-1), V = sum_even b_k A^k
         let a2 = mul(m, m);
-        let mut powers = vec![id];
+        let mut powers = Vec::with_capacity(b.len() / 2);
+        powers.push(id);
         for k in 1..b.len() / 2 {
             let next = if k == 1 {
-                a2.clone()
+                let mut c = pool::take(n * n);
+                c.copy_from_slice(&a2);
+                c
             } else {
                 mul(&powers[k - 1], &a2)
             };
             powers.push(next);
         }
-        let mut u_even = vec![0.0; n * n];
-        let mut v = vec![0.0; n * n];
+        pool::give(a2);
+        let mut u_even = pool::take(n * n);
+        let mut v = pool::take(n * n);
         for (k, pk) in powers.iter().enumerate() {
             for ((ue, ve), x) in u_even.iter_mut().zip(v.iter_mut()).zip(pk) {
                 *ue += b[2 * k + 1] * x;
                 *ve += b[2 * k] * x;
             }
         }
+        powers.into_iter().for_each(pool::give);
         let u = mul(m, &u_even);
+        pool::give(u_even);
         return rational(u, v);
     }
     // s = ceil(log2(norm / theta13)), found by doubling in exact arithmetic

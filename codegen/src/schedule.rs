@@ -16,7 +16,7 @@ use crate::linearize::{linearize, zoh};
 use crate::model::Dynamics;
 use crate::spec::{ModelSpec, Spec};
 use crate::trim::{trim, TrimPoint, TrimSpec};
-use faer::Mat;
+use faer::{Mat, MatRef};
 use rayon::prelude::*;
 
 /// Everything computed at one grid node.
@@ -213,6 +213,7 @@ fn jacobians_at(spec: &Spec, flat: usize, x: &[f64], u: &[f64]) -> (Mat<f64>, Ma
 
 fn design(
     spec: &Spec,
+    weights: Option<&riccati::Weights>,
     a: &Mat<f64>,
     b: &Mat<f64>,
 ) -> Result<(Mat<f64>, Mat<f64>, RiccatiSolution), String> {
@@ -223,14 +224,19 @@ fn design(
             (TimeDomain::Discrete, ad, bd)
         }
     };
-    let sol = riccati::solve(&RiccatiProblem {
-        domain,
-        a: da.as_ref(),
-        b: db.as_ref(),
-        q: spec.q.as_ref(),
-        r: spec.r.as_ref(),
-        s: None,
-    })
+    let sol = match weights {
+        Some(w) => riccati::solve_weighted(domain, da.as_ref(), db.as_ref(), w),
+        // weights that fail their checks: the plain solve reports why, at
+        // every node, as it would without the shared check
+        None => riccati::solve(&RiccatiProblem {
+            domain,
+            a: da.as_ref(),
+            b: db.as_ref(),
+            q: spec.q.as_ref(),
+            r: spec.r.as_ref(),
+            s: None,
+        }),
+    }
     .map_err(|e| e.to_string())?;
     Ok((da, db, sol))
 }
@@ -274,6 +280,8 @@ pub fn run(spec: &Spec) -> Result<GridResult, GridError> {
     } else {
         TimeDomain::Continuous
     };
+    // Q and R are the same at every node: checked once
+    let weights = riccati::Weights::new(spec.q.as_ref(), spec.r.as_ref(), None).ok();
     let results: Vec<Result<NodeResult, PointFailure>> = trims
         .into_par_iter()
         .zip(indices.par_iter())
@@ -293,7 +301,7 @@ pub fn run(spec: &Spec) -> Result<GridResult, GridError> {
             };
             check_trim_inside(spec, &t.u).map_err(fail)?;
             let (a, b) = jacobians_at(spec, flat, &t.x, &t.u);
-            let (design_a, design_b, lqr) = design(spec, &a, &b).map_err(fail)?;
+            let (design_a, design_b, lqr) = design(spec, weights.as_ref(), &a, &b).map_err(fail)?;
             Ok(NodeResult {
                 index: idx.clone(),
                 values,
@@ -419,12 +427,22 @@ fn midpoint_checks(
                 None => (a, b),
                 Some(hz) => zoh(a.as_ref(), b.as_ref(), hz).map_err(|e| fail(e.to_string()))?,
             };
-            let mut k = Mat::<f64>::zeros(spec.inputs.len(), spec.states.len());
+            // the corners' gains averaged entry by entry, in corner order
+            let (ns, ni) = (spec.states.len(), spec.inputs.len());
+            let mut k = vec![0.0; ni * ns];
             for &c in &corners {
-                k = dense::axpy(k.as_ref(), w, nodes[c].lqr.k.as_ref());
+                let kc = nodes[c].lqr.k.as_ref();
+                for (j, col) in k.chunks_exact_mut(ni.max(1)).enumerate() {
+                    for (i, x) in col.iter_mut().enumerate() {
+                        *x += w * kc[(i, j)];
+                    }
+                }
             }
-            let acl = &da - &dense::mul(db.as_ref(), k.as_ref());
-            let eig = certify::eigenvalues(acl.as_ref()).ok_or_else(|| fail("eigenvalues did not converge".into()))?;
+            let k = MatRef::from_column_major_slice(&k, ni, ns);
+            let acl = dense::closed_loop(da.as_ref(), db.as_ref(), k);
+            let eig = certify::eigenvalues(MatRef::from_column_major_slice(&acl, ns, ns));
+            dense::pool::give(acl);
+            let eig = eig.ok_or_else(|| fail("eigenvalues did not converge".into()))?;
             let margin = certify::stability_margin(domain, &eig);
             let stable = match domain {
                 TimeDomain::Continuous => margin < 0.0,

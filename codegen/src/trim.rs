@@ -11,8 +11,8 @@
 //! hidden: a tilt held without drag leaves a steady acceleration `u' = g sin
 //! theta` that no input can cancel, and the caller should see it.
 
-use crate::dense::Lu;
-use crate::model::{extended_derivative, extended_jacobian_columns, Dynamics};
+use crate::dense::{self, Lu};
+use crate::model::{extended_derivative, extended_jacobian_columns_into, Dynamics};
 use faer::MatRef;
 use std::collections::BTreeMap;
 
@@ -263,7 +263,9 @@ pub fn trim<M: Dynamics + ?Sized>(
             break;
         }
         iterations += 1;
-        let cols = extended_jacobian_columns(model, &x, &u, &free_cols);
+        let rows = n + outputs.len();
+        let mut cols = dense::pool::take(rows * nf);
+        extended_jacobian_columns_into(model, &x, &u, &free_cols, &mut cols);
         // the normal equations J'J s = J'r on plain column-major buffers
         // (a handful of unknowns: faer's matrices would cost more than the
         // arithmetic); each sum is taken over the targets in order, as
@@ -271,8 +273,9 @@ pub fn trim<M: Dynamics + ?Sized>(
         let nt = targets.len();
         let jm: Vec<f64> = (0..nf)
             .flat_map(|cj| targets.iter().map(move |&t| (t, cj)))
-            .map(|(t, cj)| cols[(t, cj)])
+            .map(|(t, cj)| cols[cj * rows + t])
             .collect();
+        dense::pool::give(cols);
         let col = |c: usize| &jm[c * nt..(c + 1) * nt];
         let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0, |s, (x, y)| s + x * y);
         let jtj: Vec<f64> = (0..nf * nf)

@@ -45,15 +45,23 @@ pub fn components(n: usize, coupled: impl Fn(usize, usize) -> bool) -> Vec<Vec<u
             }
         }
     }
-    let mut slot = vec![usize::MAX; n];
-    let mut out: Vec<Vec<usize>> = Vec::new();
+    // sizes first, so that every list is allocated once at its length
+    let mut size = vec![0usize; n];
     for i in 0..n {
         let r = root(&mut parent, i);
-        if slot[r] == usize::MAX {
-            slot[r] = out.len();
-            out.push(Vec::new());
+        parent[i] = r;
+        size[r] += 1;
+    }
+    let mut out: Vec<Vec<usize>> = Vec::with_capacity(size.iter().filter(|&&s| s > 0).count());
+    // reuse `size` as the slot of each root in `out`
+    for i in 0..n {
+        let r = parent[i];
+        if r == i {
+            let s = size[i];
+            size[i] = out.len();
+            out.push(Vec::with_capacity(s));
         }
-        out[slot[r]].push(i);
+        out[size[r]].push(i);
     }
     out
 }

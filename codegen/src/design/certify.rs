@@ -36,7 +36,16 @@ pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
                 v.push((a[(i, i)], 0.0));
                 continue;
             }
-            v.extend(super::eig::eigenvalues(super::blocks::sub(a, b).as_ref())?);
+            let k = b.len();
+            let mut block = crate::dense::pool::take(k * k);
+            for (jj, &j) in b.iter().enumerate() {
+                for (ii, &i) in b.iter().enumerate() {
+                    block[jj * k + ii] = a[(i, j)];
+                }
+            }
+            let eig = super::eig::eigenvalues(MatRef::from_column_major_slice(&block, k, k));
+            crate::dense::pool::give(block);
+            v.extend(eig?);
         }
     }
     v.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));

@@ -4,7 +4,7 @@
 
 use super::riccati::RiccatiError;
 use crate::dense::{self, Lu};
-use faer::Mat;
+use faer::{Mat, MatRef};
 
 /// Doubling: `W = I + G H`, `A <- A W^-1 A`, `G <- G + A W^-1 G A'`,
 /// `H <- H + A' H W^-1 A`; `H` converges to the stabilizing solution.
@@ -21,23 +21,23 @@ use faer::Mat;
 /// RoboFly size, and the same operations on every in-block entry as the
 /// undivided iteration.
 pub(super) fn doubling(
-    a: Mat<f64>,
-    g: Mat<f64>,
-    h: Mat<f64>,
+    a: MatRef<'_, f64>,
+    g: MatRef<'_, f64>,
+    h: MatRef<'_, f64>,
     max_steps: usize,
 ) -> Result<(Mat<f64>, usize), RiccatiError> {
     let n = a.nrows();
-    let nz = |m: &Mat<f64>, i: usize, j: usize| m[(i, j)] != 0.0 || m[(j, i)] != 0.0;
-    let blocks = super::blocks::components(n, |i, j| nz(&a, i, j) || nz(&g, i, j) || nz(&h, i, j));
-    doubling_blocks(&a, &g, &h, &blocks, max_steps)
+    let nz = |m: MatRef<'_, f64>, i: usize, j: usize| m[(i, j)] != 0.0 || m[(j, i)] != 0.0;
+    let blocks = super::blocks::components(n, |i, j| nz(a, i, j) || nz(g, i, j) || nz(h, i, j));
+    doubling_blocks(a, g, h, &blocks, max_steps)
 }
 
 /// [`doubling`] over given blocks of states (a partition of `0..n` that
 /// decouples `A`, `G` and `H`).
 fn doubling_blocks(
-    a: &Mat<f64>,
-    g: &Mat<f64>,
-    h: &Mat<f64>,
+    a: MatRef<'_, f64>,
+    g: MatRef<'_, f64>,
+    h: MatRef<'_, f64>,
     blocks: &[Vec<usize>],
     max_steps: usize,
 ) -> Result<(Mat<f64>, usize), RiccatiError> {
@@ -48,14 +48,7 @@ fn doubling_blocks(
     // same order, so the result does not depend on which instance ran.
     let mut steppers: Vec<Box<dyn Step>> = blocks
         .iter()
-        .map(|b| {
-            let (ab, gb, hb) = (
-                super::blocks::gather(a.as_ref(), b),
-                super::blocks::gather(g.as_ref(), b),
-                super::blocks::gather(h.as_ref(), b),
-            );
-            dense::by_size!(b.len(), stepper(ab, gb, hb))
-        })
+        .map(|b| dense::by_size!(b.len(), stepper(a, g, h, b)))
         .collect();
     let breakdown = |e: dense::Singular| RiccatiError::Breakdown {
         what: "I + G H in the doubling step",
@@ -99,88 +92,101 @@ trait Step {
     fn h(&self) -> &[f64];
 }
 
+/// The `n x n` matrices a block iterates on, in the order of [`Doubler::buf`]:
+/// the iterate `(A, G, H)`, eight work matrices, the next iterate.
+const MATRICES: usize = 12;
+
+/// The stepper of the block `idx` of `(a, g, h)`.
 fn stepper<S: dense::Size + 'static>(
     size: S,
-    a: Vec<f64>,
-    g: Vec<f64>,
-    h: Vec<f64>,
+    a: MatRef<'_, f64>,
+    g: MatRef<'_, f64>,
+    h: MatRef<'_, f64>,
+    idx: &[usize],
 ) -> Box<dyn Step> {
     let n = size.get();
-    let z = || vec![0.0; n * n];
-    let lu = dense::Lu::identity(n);
+    let nn = n * n;
+    let mut buf = dense::pool::take(MATRICES * nn + n);
+    for (k, m) in [a, g, h].into_iter().enumerate() {
+        for (jj, &j) in idx.iter().enumerate() {
+            for (ii, &i) in idx.iter().enumerate() {
+                buf[k * nn + jj * n + ii] = m[(i, j)];
+            }
+        }
+    }
     Box::new(Doubler {
         size,
-        a,
-        g,
-        h,
-        w: z(),
-        wa: z(),
-        wg: z(),
-        t1: z(),
-        t2: z(),
-        at: z(),
-        a_next: z(),
-        g_next: z(),
-        h_next: z(),
-        scratch: vec![0.0; n],
-        lu,
+        buf,
+        next_first: false,
+        lu: dense::Lu::identity(n),
     })
 }
 
+/// One allocation holds every matrix of a block (at RoboFly size,
+/// allocation and copying cost more than the arithmetic, and a gain
+/// schedule runs this loop at every grid node).
 struct Doubler<S> {
     size: S,
-    a: Vec<f64>,
-    g: Vec<f64>,
-    h: Vec<f64>,
-    w: Vec<f64>,
-    wa: Vec<f64>,
-    wg: Vec<f64>,
-    t1: Vec<f64>,
-    t2: Vec<f64>,
-    at: Vec<f64>,
-    a_next: Vec<f64>,
-    g_next: Vec<f64>,
-    h_next: Vec<f64>,
-    scratch: Vec<f64>,
+    /// `A, G, H, W, W^-1 A, W^-1 G, T1, T2, A', A+, G+, H+` (`n x n` each,
+    /// column-major), then one column of scratch. The iterate and the next
+    /// one trade places after each step (`next_first`).
+    buf: Vec<f64>,
+    next_first: bool,
     lu: Lu,
+}
+
+impl<S> Drop for Doubler<S> {
+    fn drop(&mut self) {
+        dense::pool::give(std::mem::take(&mut self.buf));
+    }
 }
 
 impl<S: dense::Size> Step for Doubler<S> {
     fn step(&mut self) -> Result<(f64, f64, bool), dense::Singular> {
         let (size, n) = (self.size, self.size.get());
+        let nn = n * n;
+        let [s0, s1, s2, w, wa, wg, t1, t2, at, s9, s10, s11, scratch] = dense::raw::carve(
+            &mut self.buf,
+            [nn, nn, nn, nn, nn, nn, nn, nn, nn, nn, nn, nn, n],
+        );
+        let (a, g, h, a_next, g_next, h_next) = if self.next_first {
+            (s9, s10, s11, s0, s1, s2)
+        } else {
+            (s0, s1, s2, s9, s10, s11)
+        };
         let lu = &mut self.lu;
-        size.mul(&self.g, &self.h, &mut self.w);
+        size.mul(g, h, w);
         for i in 0..n {
-            self.w[i * n + i] += 1.0;
+            w[i * n + i] += 1.0;
         }
-        size.factor(lu, &self.w)?;
-        self.wa.copy_from_slice(&self.a);
-        size.solve(lu, &mut self.wa, &mut self.scratch);
-        self.wg.copy_from_slice(&self.g);
-        size.solve(lu, &mut self.wg, &mut self.scratch);
+        size.factor(lu, w)?;
+        wa.copy_from_slice(a);
+        size.solve(lu, wa, scratch);
+        wg.copy_from_slice(g);
+        size.solve(lu, wg, scratch);
         // A W^-1 A
-        size.mul(&self.a, &self.wa, &mut self.a_next);
+        size.mul(a, wa, a_next);
         // G + (A W^-1 G) A'
-        size.transpose(&self.a, &mut self.at);
-        size.mul(&self.a, &self.wg, &mut self.t1);
-        size.mul(&self.t1, &self.at, &mut self.t2);
+        size.transpose(a, at);
+        size.mul(a, wg, t1);
+        size.mul(t1, at, t2);
         // H + A' (H W^-1 A); wg is free again and holds dH
-        size.mul(&self.h, &self.wa, &mut self.t1);
-        size.mul(&self.at, &self.t1, &mut self.wg);
+        size.mul(h, wa, t1);
+        size.mul(at, t1, wg);
         // G <- sym(G + dG), H <- sym(H + dH), and the norms of the stopping
         // rule
-        size.sym_sum(&self.g, &self.t2, &mut self.g_next);
-        let h2 = size.sym_sum(&self.h, &self.wg, &mut self.h_next);
-        let dh2 = size.sym_norm2(&self.wg);
-        let finite = self.a_next.iter().all(|v| v.is_finite());
-        std::mem::swap(&mut self.a, &mut self.a_next);
-        std::mem::swap(&mut self.g, &mut self.g_next);
-        std::mem::swap(&mut self.h, &mut self.h_next);
+        size.sym_sum(g, t2, g_next);
+        let h2 = size.sym_sum(h, wg, h_next);
+        let dh2 = size.sym_norm2(wg);
+        let finite = a_next.iter().all(|v| v.is_finite());
+        self.next_first = !self.next_first;
         Ok((dh2, h2, finite))
     }
 
     fn h(&self) -> &[f64] {
-        &self.h
+        let nn = self.size.get() * self.size.get();
+        let at = if self.next_first { 11 } else { 2 };
+        &self.buf[at * nn..(at + 1) * nn]
     }
 }
 
@@ -217,8 +223,9 @@ mod tests {
         let (a, g, h) = interleaved();
         let blocks = crate::design::blocks::components(5, |i, j| i % 2 == j % 2);
         assert_eq!(blocks.len(), 2);
-        let (p_blocks, k_blocks) = doubling_blocks(&a, &g, &h, &blocks, 80).unwrap();
-        let (p_whole, k_whole) = doubling_blocks(&a, &g, &h, &[(0..5).collect()], 80).unwrap();
+        let (a, g, h) = (a.as_ref(), g.as_ref(), h.as_ref());
+        let (p_blocks, k_blocks) = doubling_blocks(a, g, h, &blocks, 80).unwrap();
+        let (p_whole, k_whole) = doubling_blocks(a, g, h, &[(0..5).collect()], 80).unwrap();
         assert_eq!(k_blocks, k_whole);
         for i in 0..5 {
             for j in 0..5 {

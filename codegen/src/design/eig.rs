@@ -31,17 +31,20 @@ pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
         return None;
     }
     // row-major working copy
-    let mut h = vec![0.0; n * n];
+    let mut h = crate::dense::pool::take(n * n);
     for i in 0..n {
         for j in 0..n {
             let v = a[(i, j)];
             if !v.is_finite() {
+                crate::dense::pool::give(h);
                 return None;
             }
             h[i * n + j] = v;
         }
     }
-    crate::dense::by_size!(n, sized(&mut h))
+    let eig = crate::dense::by_size!(n, sized(&mut h));
+    crate::dense::pool::give(h);
+    eig
 }
 
 /// The three steps with the size a compile-time constant for small `n`

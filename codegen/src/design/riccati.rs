@@ -311,15 +311,107 @@ fn check_symmetric(matrix: &'static str, m: MatRef<'_, f64>) -> Result<(), Ricca
     Ok(())
 }
 
-/// Validated and reduced form: `A~ = A - B R^-1 S'`, `G = B R^-1 B'`,
-/// `H = Q - S R^-1 S'` (symmetric).
-struct Reduced {
-    at: Mat<f64>,
-    g: Mat<f64>,
-    h: Mat<f64>,
+/// The weights of a Riccati problem, checked once (finite, symmetric,
+/// `R > 0`, `Q - S R^-1 S' >= 0`) and reduced to what every solve with them
+/// needs: a gain schedule solves hundreds of problems with one `Q` and `R`.
+/// [`solve_weighted`] with these gives the result of [`solve`] with the
+/// same matrices, bit for bit.
+#[derive(Debug, Clone)]
+pub struct Weights {
+    q: Mat<f64>,
+    r: Mat<f64>,
+    s: Option<Mat<f64>>,
+    checked: Checked,
 }
 
-fn validate(pr: &RiccatiProblem<'_>) -> Result<Reduced, RiccatiError> {
+/// The derived parts of checked weights.
+#[derive(Debug, Clone)]
+struct Checked {
+    /// `R`, symmetrized and factorized.
+    rlu: Lu,
+    /// `H = Q - S R^-1 S'` (symmetrized).
+    h: Mat<f64>,
+    /// `R^-1 S'` when there is a cross weight.
+    rinv_st: Option<Mat<f64>>,
+}
+
+impl Weights {
+    /// Checks `Q` (`n x n`), `R` (`m x m`) and the optional cross weight `S`
+    /// (`n x m`) as [`solve`] does.
+    pub fn new(
+        q: MatRef<'_, f64>,
+        r: MatRef<'_, f64>,
+        s: Option<MatRef<'_, f64>>,
+    ) -> Result<Self, RiccatiError> {
+        let (n, m) = (q.nrows(), r.nrows());
+        check_shape("Q", q, (n, n), "one row and column per state")?;
+        check_shape("R", r, (m, m), "one row and column per input")?;
+        if let Some(s) = s {
+            check_shape("S", s, (n, m), "one row per state, one column per input")?;
+        }
+        Ok(Self {
+            q: q.to_owned(),
+            r: r.to_owned(),
+            s: s.map(|s| s.to_owned()),
+            checked: Checked::new(q, r, s)?,
+        })
+    }
+}
+
+impl Checked {
+    /// The weight checks of [`solve`], in its order, after the shapes and
+    /// the finiteness of `A` and `B`.
+    fn new(
+        q: MatRef<'_, f64>,
+        r: MatRef<'_, f64>,
+        s: Option<MatRef<'_, f64>>,
+    ) -> Result<Self, RiccatiError> {
+        let (n, m) = (q.nrows(), r.nrows());
+        check_finite("Q", q)?;
+        check_finite("R", r)?;
+        if let Some(s) = s {
+            check_finite("S", s)?;
+        }
+        check_symmetric("Q", q)?;
+        check_symmetric("R", r)?;
+        let r = dense::symmetrize(r);
+        let q = dense::symmetrize(q);
+
+        let (rmin, rmax) =
+            certify::symmetric_extremes(r.as_ref()).ok_or(RiccatiError::Eigen { what: "R" })?;
+        let r_floor = (m as f64) * f64::EPSILON * rmax.abs().max(f64::MIN_POSITIVE);
+        if rmin.is_nan() || rmin <= r_floor {
+            return Err(RiccatiError::RNotPositiveDefinite {
+                min_eigenvalue: rmin,
+            });
+        }
+        let rlu = Lu::new(r.as_ref()).map_err(|e| RiccatiError::Breakdown {
+            what: "R",
+            pivot_ratio: e.pivot_ratio,
+        })?;
+        let (h, rinv_st, what) = match s {
+            None => (q, None, "Q"),
+            Some(s) => {
+                let rinv_st = rlu.solve(s.transpose());
+                let h = dense::symmetrize((&q - &dense::mul(s, rinv_st.as_ref())).as_ref());
+                (h, Some(rinv_st), "Q - S R^-1 S'")
+            }
+        };
+        let (hmin, hmax) =
+            certify::symmetric_extremes(h.as_ref()).ok_or(RiccatiError::Eigen { what: "Q" })?;
+        if hmin < -1e-12 * hmax.abs().max(1e-300) * (n as f64) {
+            return Err(RiccatiError::QNotPositiveSemidefinite {
+                what,
+                min_eigenvalue: hmin,
+            });
+        }
+        Ok(Self { rlu, h, rinv_st })
+    }
+}
+
+/// The shapes of the problem and the finiteness of `A` and `B`: the checks
+/// of [`solve`] that come before the weights'.
+fn check_problem(pr: &RiccatiProblem<'_>) -> Result<(), RiccatiError> {
     let n = pr.a.nrows();
     check_shape("A", pr.a, (n, n), "A must be square")?;
     let m = pr.b.ncols();
@@ -340,50 +432,57 @@ fn validate(pr: &RiccatiProblem<'_>) -> Result<Reduced, RiccatiError> {
         });
     }
     check_finite("A", pr.a)?;
-    check_finite("B", pr.b)?;
-    check_finite("Q", pr.q)?;
-    check_finite("R", pr.r)?;
-    if let Some(s) = pr.s {
-        check_finite("S", s)?;
-    }
-    check_symmetric("Q", pr.q)?;
-    check_symmetric("R", pr.r)?;
-    let r = dense::symmetrize(pr.r);
-    let q = dense::symmetrize(pr.q);
+    check_finite("B", pr.b)
+}
 
-    let (rmin, rmax) =
-        certify::symmetric_extremes(r.as_ref()).ok_or(RiccatiError::Eigen { what: "R" })?;
-    let r_floor = (m as f64) * f64::EPSILON * rmax.abs().max(f64::MIN_POSITIVE);
-    if rmin.is_nan() || rmin <= r_floor {
-        return Err(RiccatiError::RNotPositiveDefinite {
-            min_eigenvalue: rmin,
-        });
+/// Reduced form: `A~ = A - B R^-1 S'`, `G = B R^-1 B'`, `H = Q - S R^-1 S'`
+/// (symmetric).
+struct Reduced<'w> {
+    /// `A~`, or `None` when it is `A` (no cross weight).
+    at: Option<Mat<f64>>,
+    /// `G`, column-major `n x n`.
+    g: Vec<f64>,
+    h: MatRef<'w, f64>,
+}
+
+impl Drop for Reduced<'_> {
+    fn drop(&mut self) {
+        dense::pool::give(std::mem::take(&mut self.g));
     }
-    let rlu = Lu::new(r.as_ref()).map_err(|e| RiccatiError::Breakdown {
-        what: "R",
-        pivot_ratio: e.pivot_ratio,
-    })?;
-    let rinv_bt = rlu.solve(pr.b.transpose());
-    let g = dense::symmetrize(dense::mul(pr.b, rinv_bt.as_ref()).as_ref());
-    let (at, h, what) = match pr.s {
-        None => (pr.a.to_owned(), q, "Q"),
-        Some(s) => {
-            let rinv_st = rlu.solve(s.transpose());
-            let at = &pr.a.to_owned() - &dense::mul(pr.b, rinv_st.as_ref());
-            let h = dense::symmetrize((&q - &dense::mul(s, rinv_st.as_ref())).as_ref());
-            (at, h, "Q - S R^-1 S'")
-        }
-    };
-    let (hmin, hmax) =
-        certify::symmetric_extremes(h.as_ref()).ok_or(RiccatiError::Eigen { what: "Q" })?;
-    if hmin < -1e-12 * hmax.abs().max(1e-300) * (n as f64) {
-        return Err(RiccatiError::QNotPositiveSemidefinite {
-            what,
-            min_eigenvalue: hmin,
-        });
+}
+
+impl Reduced<'_> {
+    fn at<'s>(&'s self, pr: &RiccatiProblem<'s>) -> MatRef<'s, f64> {
+        self.at.as_ref().map_or(pr.a, |a| a.as_ref())
     }
 
-    Ok(Reduced { at, g, h })
+    fn g(&self) -> MatRef<'_, f64> {
+        let n = self.h.nrows();
+        MatRef::from_column_major_slice(&self.g, n, n)
+    }
+}
+
+fn reduce<'w>(pr: &RiccatiProblem<'_>, w: &'w Checked) -> Reduced<'w> {
+    let (n, m) = (pr.a.nrows(), pr.b.ncols());
+    // G = sym(B (R^-1 B')), on buffers: the bits of the matrix expression
+    let mut buf = dense::pool::take(2 * n * m + m);
+    let [bc, rinv_bt, scratch] = dense::raw::carve(&mut buf, [n * m, m * n, m]);
+    dense::raw::copy(pr.b, bc);
+    dense::raw::transpose(n, m, bc, rinv_bt);
+    w.rlu.solve_raw(m, rinv_bt, scratch);
+    let mut g = dense::pool::take(n * n);
+    dense::raw::mul(n, m, bc, rinv_bt, &mut g);
+    dense::raw::symmetrize(n, &mut g);
+    dense::pool::give(buf);
+    let at = w
+        .rinv_st
+        .as_ref()
+        .map(|rinv_st| &pr.a.to_owned() - &dense::mul(pr.b, rinv_st.as_ref()));
+    Reduced {
+        at,
+        g,
+        h: w.h.as_ref(),
+    }
 }
 
 /// Explains a failed solve: the PBH tests for an unstable or marginal mode
@@ -392,10 +491,10 @@ fn validate(pr: &RiccatiProblem<'_>) -> Result<Reduced, RiccatiError> {
 /// mode, so they run only when the solve has already failed: a verified
 /// stabilizing solution is itself the certificate of stabilizability and
 /// detectability.
-fn diagnose(pr: &RiccatiProblem<'_>, red: &Reduced) -> Option<RiccatiError> {
-    let eig_a = certify::eigenvalues(red.at.as_ref())?;
-    if let Some(l) = certify::uncontrollable_unstable_mode(pr.domain, red.at.as_ref(), pr.b, &eig_a)
-    {
+fn diagnose(pr: &RiccatiProblem<'_>, red: &Reduced<'_>) -> Option<RiccatiError> {
+    let at = red.at(pr);
+    let eig_a = certify::eigenvalues(at)?;
+    if let Some(l) = certify::uncontrollable_unstable_mode(pr.domain, at, pr.b, &eig_a) {
         let boundary = match pr.domain {
             TimeDomain::Continuous => l.0.abs() <= 1e-8,
             TimeDomain::Discrete => (l.0.hypot(l.1) - 1.0).abs() <= 1e-8,
@@ -410,7 +509,7 @@ fn diagnose(pr: &RiccatiProblem<'_>, red: &Reduced) -> Option<RiccatiError> {
             },
         });
     }
-    certify::unobservable_boundary_mode(pr.domain, red.at.as_ref(), red.h.as_ref(), &eig_a)
+    certify::unobservable_boundary_mode(pr.domain, at, red.h, &eig_a)
         .map(|l| RiccatiError::NotDetectable { re: l.0, im: l.1 })
 }
 
@@ -418,18 +517,22 @@ fn diagnose(pr: &RiccatiProblem<'_>, red: &Reduced) -> Option<RiccatiError> {
 /// `(E_0, G_0, H_0)` of a symplectic pencil in standard form.
 type Sympl = (Mat<f64>, Mat<f64>, Mat<f64>);
 
-fn cayley(at: &Mat<f64>, g: &Mat<f64>, h: &Mat<f64>) -> Result<Sympl, RiccatiError> {
+fn cayley(
+    at: MatRef<'_, f64>,
+    g: MatRef<'_, f64>,
+    h: MatRef<'_, f64>,
+) -> Result<Sympl, RiccatiError> {
     let n = at.nrows();
-    let fa = dense::fro(at.as_ref()) / (n as f64).sqrt();
-    let fgh = (dense::fro(g.as_ref()) * dense::fro(h.as_ref())).sqrt() / (n as f64).sqrt();
+    let fa = dense::fro(at) / (n as f64).sqrt();
+    let fgh = (dense::fro(g) * dense::fro(h)).sqrt() / (n as f64).sqrt();
     let mut gamma = fa.max(fgh).max(1e-6);
     let mut last = 0.0;
     for _ in 0..6 {
-        let ag = dense::add_diag(at.as_ref(), -gamma);
+        let ag = dense::add_diag(at, -gamma);
         if let Ok(ag_lu) = Lu::new(ag.as_ref()) {
             if ag_lu.pivot_ratio > 1e-8 {
-                let agi_g = ag_lu.solve(g.as_ref());
-                let w = &ag.transpose().to_owned() + &dense::mul(h.as_ref(), agi_g.as_ref());
+                let agi_g = ag_lu.solve(g);
+                let w = &ag.transpose().to_owned() + &dense::mul(h, agi_g.as_ref());
                 match Lu::new(w.as_ref()) {
                     Ok(w_lu) if w_lu.pivot_ratio > 1e-10 => {
                         let id = Mat::<f64>::identity(n, n);
@@ -447,7 +550,7 @@ fn cayley(at: &Mat<f64>, g: &Mat<f64>, h: &Mat<f64>) -> Result<Sympl, RiccatiErr
                             .as_ref(),
                         );
                         // H0 = 2g W^-1 H A_g^-1 = 2g W^-1 (A_g^-T H)^T
-                        let agt_h = ag_lu.solve_transpose(h.as_ref());
+                        let agt_h = ag_lu.solve_transpose(h);
                         let h0 = dense::symmetrize(
                             dense::scale(w_lu.solve(agt_h.transpose()).as_ref(), 2.0 * gamma)
                                 .as_ref(),
@@ -469,15 +572,16 @@ fn cayley(at: &Mat<f64>, g: &Mat<f64>, h: &Mat<f64>) -> Result<Sympl, RiccatiErr
     })
 }
 
-/// Residual, relative residual and gain of `P` for the original problem.
+/// Residual (column-major `n x n`), relative residual and gain of `P` for
+/// the original problem.
 fn assess(
     pr: &RiccatiProblem<'_>,
     p: MatRef<'_, f64>,
-) -> Result<(Mat<f64>, f64, Mat<f64>), RiccatiError> {
+) -> Result<(Vec<f64>, f64, Mat<f64>), RiccatiError> {
     let (a, b) = (pr.a, pr.b);
-    let pb = dense::mul(p, b);
     match pr.domain {
         TimeDomain::Continuous => {
+            let pb = dense::mul(p, b);
             // K = R^-1 (B'P + S')
             let mut bt_p = pb.transpose().to_owned();
             if let Some(s) = pr.s {
@@ -495,41 +599,89 @@ fn assess(
             );
             let denom =
                 2.0 * dense::fro(at_p.as_ref()) + dense::fro(quad.as_ref()) + dense::fro(pr.q);
+            let n = res.nrows();
+            let mut out = vec![0.0; n * n];
+            dense::raw::copy(res.as_ref(), &mut out);
             Ok((
-                res.clone(),
+                out,
                 dense::fro(res.as_ref()) / denom.max(f64::MIN_POSITIVE),
                 k,
             ))
         }
-        TimeDomain::Discrete => {
-            // K = (R + B'PB)^-1 (B'PA + S')
-            let btpb = dense::mul_tn(b, pb.as_ref());
-            let lhs = dense::symmetrize((&pr.r.to_owned() + &btpb).as_ref());
-            let mut rhs = dense::mul_tn(pb.as_ref(), a);
-            if let Some(s) = pr.s {
-                rhs = &rhs + &s.transpose().to_owned();
-            }
-            let lu = Lu::new(lhs.as_ref()).map_err(|e| RiccatiError::Breakdown {
-                what: "R + B'PB",
-                pivot_ratio: e.pivot_ratio,
-            })?;
-            let k = lu.solve(rhs.as_ref());
-            let atpa = dense::mul_tn(a, dense::mul(p, a).as_ref());
-            let quad = dense::mul_tn(rhs.as_ref(), k.as_ref());
-            let res = dense::symmetrize(
-                (&(&(&atpa - &p.to_owned()) - &quad) + &pr.q.to_owned()).as_ref(),
-            );
-            let denom = dense::fro(atpa.as_ref())
-                + dense::fro(p)
-                + dense::fro(quad.as_ref())
-                + dense::fro(pr.q);
-            Ok((
-                res.clone(),
-                dense::fro(res.as_ref()) / denom.max(f64::MIN_POSITIVE),
-                k,
-            ))
+        TimeDomain::Discrete => discrete_assess(pr, p),
+    }
+}
+
+/// The DARE's [`assess`] on contiguous buffers: `K = (R + B'PB)^-1 (B'PA +
+/// S')` and `Res = A'PA - P - (B'PA + S')' K + Q`, each product, sum and
+/// symmetrization in the order of the [`crate::dense`] matrix functions, so
+/// the bits of the matrix expressions, with one allocation for all the
+/// temporaries instead of one per term (this runs at every grid node).
+fn discrete_assess(
+    pr: &RiccatiProblem<'_>,
+    p: MatRef<'_, f64>,
+) -> Result<(Vec<f64>, f64, Mat<f64>), RiccatiError> {
+    use dense::raw;
+    let (n, m) = (pr.a.nrows(), pr.b.ncols());
+    let (nn, nm, mm) = (n * n, n * m, m * m);
+    let mut buf = dense::pool::take(5 * nn + 6 * nm + mm + m);
+    let [ac, at, pc, pa, atpa, bc, bt, pb, pbt, rhs, rhst, btpb, scratch] = raw::carve(
+        &mut buf,
+        [nn, nn, nn, nn, nn, nm, nm, nm, nm, nm, nm, mm, m],
+    );
+    raw::copy(pr.a, ac);
+    raw::copy(pr.b, bc);
+    raw::copy(p, pc);
+    // B'PB + R, symmetrized
+    raw::mul(n, n, pc, bc, pb);
+    raw::transpose(n, m, bc, bt);
+    raw::mul(m, n, bt, pb, btpb);
+    for (j, col) in btpb.chunks_exact_mut(m.max(1)).enumerate() {
+        for (i, x) in col.iter_mut().enumerate() {
+            // R + B'PB: addition commutes bit for bit
+            *x += pr.r[(i, j)];
         }
     }
+    raw::symmetrize(m, btpb);
+    // B'PA + S'
+    raw::transpose(n, m, pb, pbt);
+    raw::mul(m, n, pbt, ac, rhs);
+    if let Some(s) = pr.s {
+        for (j, col) in rhs.chunks_exact_mut(m).enumerate() {
+            for (i, x) in col.iter_mut().enumerate() {
+                *x += s[(j, i)];
+            }
+        }
+    }
+    let lu = Lu::new(MatRef::from_column_major_slice(btpb, m, m)).map_err(|e| {
+        RiccatiError::Breakdown {
+            what: "R + B'PB",
+            pivot_ratio: e.pivot_ratio,
+        }
+    })?;
+    raw::transpose(m, n, rhs, rhst);
+    // rhs becomes K
+    lu.solve_raw(m, rhs, scratch);
+    let k = rhs;
+    // A'PA, and rhs' K into pa (free after A'PA)
+    raw::mul(n, n, pc, ac, pa);
+    raw::transpose(n, n, ac, at);
+    raw::mul(n, n, at, pa, atpa);
+    let quad = pa;
+    raw::mul(n, m, rhst, k, quad);
+    let mut res = dense::pool::take(nn);
+    for (j, col) in res.chunks_exact_mut(n).enumerate() {
+        for (i, x) in col.iter_mut().enumerate() {
+            let ij = j * n + i;
+            *x = ((atpa[ij] - pc[ij]) - quad[ij]) + pr.q[(i, j)];
+        }
+    }
+    raw::symmetrize(n, &mut res);
+    let denom = raw::fro(atpa) + raw::fro(pc) + raw::fro(quad) + dense::fro(pr.q);
+    let rel = raw::fro(&res) / denom.max(f64::MIN_POSITIVE);
+    let k = Mat::from_fn(m, n, |i, j| k[j * m + i]);
+    dense::pool::give(buf);
+    Ok((res, rel, k))
 }
 
 /// Solver limits.
@@ -560,8 +712,30 @@ pub fn solve_with(
     pr: &RiccatiProblem<'_>,
     options: &SolveOptions,
 ) -> Result<RiccatiSolution, RiccatiError> {
-    let red = validate(pr)?;
+    check_problem(pr)?;
+    let w = Checked::new(pr.q, pr.r, pr.s)?;
+    let red = reduce(pr, &w);
     attempt(pr, &red, options)
+}
+
+/// [`solve`] for the state and input matrices `a`, `b` with weights checked
+/// once: the same checks of `a` and `b`, the same result.
+pub fn solve_weighted(
+    domain: TimeDomain,
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    w: &Weights,
+) -> Result<RiccatiSolution, RiccatiError> {
+    let pr = RiccatiProblem {
+        domain,
+        a,
+        b,
+        q: w.q.as_ref(),
+        r: w.r.as_ref(),
+        s: w.s.as_ref().map(|s| s.as_ref()),
+    };
+    check_problem(&pr)?;
+    attempt(&pr, &reduce(&pr, &w.checked), &SolveOptions::default())
 }
 
 /// Largest relative residual accepted as a solution.
@@ -571,11 +745,11 @@ const REFINE_ABOVE: f64 = 1e-14;
 
 fn attempt(
     pr: &RiccatiProblem<'_>,
-    red: &Reduced,
+    red: &Reduced<'_>,
     options: &SolveOptions,
 ) -> Result<RiccatiSolution, RiccatiError> {
     let direct =
-        doubled(pr, red, &red.h, options).and_then(|(p, it)| finish(pr, p, it, Newton::Polish));
+        doubled(pr, red, red.h, options).and_then(|(p, it)| finish(pr, p, it, Newton::Polish));
     match direct {
         Ok(sol) => Ok(sol),
         Err(first) => {
@@ -593,9 +767,9 @@ fn attempt(
             // run Newton (Kleinman / Hewer) on the original problem: from any
             // stabilizing start it converges to the stabilizing solution.
             let n = red.h.nrows() as f64;
-            let delta = (1e-3 * dense::fro(red.h.as_ref()) / n.sqrt()).max(1e-6);
-            let h_reg = dense::add_diag(red.h.as_ref(), delta);
-            let Ok((p0, it)) = doubled(pr, red, &h_reg, options) else {
+            let delta = (1e-3 * dense::fro(red.h) / n.sqrt()).max(1e-6);
+            let h_reg = dense::add_diag(red.h, delta);
+            let Ok((p0, it)) = doubled(pr, red, h_reg.as_ref(), options) else {
                 return Err(first);
             };
             finish(pr, p0, it, Newton::FromStabilizing).map_err(|_| first)
@@ -618,15 +792,22 @@ enum Newton {
 /// regularized copy).
 fn doubled(
     pr: &RiccatiProblem<'_>,
-    red: &Reduced,
-    h: &Mat<f64>,
+    red: &Reduced<'_>,
+    h: MatRef<'_, f64>,
     options: &SolveOptions,
 ) -> Result<(Mat<f64>, usize), RiccatiError> {
-    let (a0, g0, h0) = match pr.domain {
-        TimeDomain::Discrete => (red.at.clone(), red.g.clone(), h.clone()),
-        TimeDomain::Continuous => cayley(&red.at, &red.g, h)?,
-    };
-    doubling(a0, g0, h0, options.max_doubling_steps)
+    match pr.domain {
+        TimeDomain::Discrete => doubling(red.at(pr), red.g(), h, options.max_doubling_steps),
+        TimeDomain::Continuous => {
+            let (e0, g0, h0) = cayley(red.at(pr), red.g(), h)?;
+            doubling(
+                e0.as_ref(),
+                g0.as_ref(),
+                h0.as_ref(),
+                options.max_doubling_steps,
+            )
+        }
+    }
 }
 
 /// Newton steps on the original equation, then the certificate.
@@ -637,6 +818,7 @@ fn finish(
     mode: Newton,
 ) -> Result<RiccatiSolution, RiccatiError> {
     let (mut res, mut rel, mut k) = assess(pr, p.as_ref())?;
+    let n = pr.a.nrows();
     let mut refinements = 0;
     let max_steps = match mode {
         Newton::Polish => 8,
@@ -646,11 +828,14 @@ fn finish(
         if mode == Newton::Polish && rel <= REFINE_ABOVE {
             break;
         }
-        let acl = &pr.a.to_owned() - &dense::mul(pr.b, k.as_ref());
+        let acl_buf = dense::closed_loop(pr.a, pr.b, k.as_ref());
+        let acl = MatRef::from_column_major_slice(&acl_buf, n, n);
+        let res_m = MatRef::from_column_major_slice(&res, n, n);
         let delta = match pr.domain {
-            TimeDomain::Continuous => refine::lyapunov(acl.as_ref(), res.as_ref()),
-            TimeDomain::Discrete => refine::stein(acl.as_ref(), res.as_ref()),
+            TimeDomain::Continuous => refine::lyapunov(acl, res_m),
+            TimeDomain::Discrete => refine::stein(acl, res_m),
         };
+        dense::pool::give(acl_buf);
         let Some(delta) = delta else { break };
         let p_new = dense::symmetrize((&p + &delta).as_ref());
         let (res_new, rel_new, k_new) = assess(pr, p_new.as_ref())?;
@@ -668,15 +853,20 @@ fn finish(
             break;
         }
     }
-    let acl = &pr.a.to_owned() - &dense::mul(pr.b, k.as_ref());
-    let eig = certify::eigenvalues(acl.as_ref()).ok_or(RiccatiError::Eigen {
+    dense::pool::give(res);
+    let acl_buf = dense::closed_loop(pr.a, pr.b, k.as_ref());
+    let acl = MatRef::from_column_major_slice(&acl_buf, n, n);
+    let eig = certify::eigenvalues(acl);
+    let acl_norm = dense::fro(acl);
+    dense::pool::give(acl_buf);
+    let eig = eig.ok_or(RiccatiError::Eigen {
         what: "the closed loop A - B K",
     })?;
     let margin = certify::stability_margin(pr.domain, &eig);
     // strictly inside, by more than rounding: an undamped mode computed at
     // -1e-17 is on the boundary, not stable
     let stable = match pr.domain {
-        TimeDomain::Continuous => margin < -64.0 * f64::EPSILON * dense::fro(acl.as_ref()),
+        TimeDomain::Continuous => margin < -64.0 * f64::EPSILON * acl_norm,
         TimeDomain::Discrete => margin < 1.0 - 64.0 * f64::EPSILON,
     };
     if !stable || !rel.is_finite() {

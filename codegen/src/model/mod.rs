@@ -92,6 +92,19 @@ pub fn extended_jacobian_columns<M: Dynamics + ?Sized>(
     j
 }
 
+/// [`extended_jacobian_columns`] into the column-major buffer `out` (one
+/// column of `nx + outputs` rows per variable), for the trim's inner loop.
+pub fn extended_jacobian_columns_into<M: Dynamics + ?Sized>(
+    model: &M,
+    x: &[f64],
+    u: &[f64],
+    vars: &[usize],
+    out: &mut [f64],
+) {
+    let rows = model.nx() + model.output_names().len();
+    columns::<M, LANES>(model, x, u, vars, true, |c, i, d| out[c * rows + i] = d);
+}
+
 /// Directions per dual evaluation: RoboFly's 13 Jacobian columns take four
 /// evaluations instead of 13, its trims' three free variables one. Wider
 /// lanes measured more instructions (2, 4, 8 lanes: 336, 329, 338 M for the
