@@ -572,6 +572,12 @@ pub struct Lu {
     pub pivot_ratio: f64,
 }
 
+impl Drop for Lu {
+    fn drop(&mut self) {
+        pool::give(std::mem::take(&mut self.lu));
+    }
+}
+
 impl Lu {
     /// Factorizes a square matrix.
     pub fn new(a: MatRef<'_, f64>) -> Result<Self, Singular> {
@@ -579,7 +585,7 @@ impl Lu {
         let n = a.nrows();
         let mut lu = Self {
             n,
-            lu: vec![0.0; n * n],
+            lu: pool::take(n * n),
             perm: (0..n).collect(),
             pivot_ratio: 1.0,
         };
@@ -590,7 +596,7 @@ impl Lu {
     /// The factorization of the `n x n` identity: buffers to refactorize
     /// into ([`Size::factor`]) without a first elimination.
     pub fn identity(n: usize) -> Self {
-        let mut lu = vec![0.0; n * n];
+        let mut lu = pool::take(n * n);
         for i in 0..n {
             lu[i * n + i] = 1.0;
         }
@@ -993,6 +999,69 @@ mod tests {
                 assert_eq!(x[(i, j)].to_bits(), y[i].to_bits());
             }
         }
+    }
+
+    /// A matrix of `SplitMix` entries, some of them exact zeros.
+    fn random(rng: &mut crate::design::mpc::tune::SplitMix, r: usize, c: usize) -> Mat<f64> {
+        Mat::from_fn(r, c, |_, _| {
+            let v = rng.symmetric();
+            if v.abs() < 0.2 {
+                0.0
+            } else {
+                v * 1e3f64.powf(rng.symmetric())
+            }
+        })
+    }
+
+    fn raw_of(m: MatRef<'_, f64>) -> Vec<f64> {
+        let mut v = vec![0.0; m.nrows() * m.ncols()];
+        raw::copy(m, &mut v);
+        v
+    }
+
+    fn same_bits(x: &[f64], m: MatRef<'_, f64>) {
+        assert_eq!(x.len(), m.nrows() * m.ncols());
+        for j in 0..m.ncols() {
+            for i in 0..m.nrows() {
+                let y = m[(i, j)];
+                assert_eq!(x[j * m.nrows() + i].to_bits(), y.to_bits(), "({i}, {j})");
+            }
+        }
+    }
+
+    #[test]
+    fn buffer_kernels_give_the_bits_of_the_matrix_functions() {
+        let mut rng = crate::design::mpc::tune::SplitMix::new(11);
+        for (n, p, m) in [(10, 10, 3), (3, 10, 10), (7, 5, 9), (1, 1, 1), (13, 4, 6)] {
+            let (a, b) = (random(&mut rng, n, p), random(&mut rng, p, m));
+            let mut c = vec![f64::NAN; n * m];
+            raw::mul(n, p, &raw_of(a.as_ref()), &raw_of(b.as_ref()), &mut c);
+            same_bits(&c, mul(a.as_ref(), b.as_ref()).as_ref());
+            let mut t = vec![0.0; n * p];
+            raw::transpose(n, p, &raw_of(a.as_ref()), &mut t);
+            same_bits(&t, a.transpose().to_owned().as_ref());
+            let sq = random(&mut rng, n, n);
+            let mut x = raw_of(sq.as_ref());
+            raw::symmetrize(n, &mut x);
+            same_bits(&x, symmetrize(sq.as_ref()).as_ref());
+            assert_eq!(
+                raw::fro(&x).to_bits(),
+                fro(symmetrize(sq.as_ref()).as_ref()).to_bits()
+            );
+            // A - B K with B n x m, K m x n
+            let (bb, kk) = (random(&mut rng, n, m), random(&mut rng, m, n));
+            let acl = closed_loop(sq.as_ref(), bb.as_ref(), kk.as_ref());
+            same_bits(&acl, (&sq - &mul(bb.as_ref(), kk.as_ref())).as_ref());
+            pool::give(acl);
+        }
+    }
+
+    #[test]
+    fn pool_buffers_come_back_zeroed() {
+        let mut v = pool::take(5);
+        v.iter_mut().for_each(|x| *x = 7.0);
+        pool::give(v);
+        assert_eq!(pool::take(8), vec![0.0; 8]);
     }
 
     #[test]

@@ -271,35 +271,43 @@ pub fn trim<M: Dynamics + ?Sized>(
         // arithmetic); each sum is taken over the targets in order, as
         // `dense::mul_tn` does
         let nt = targets.len();
-        let jm: Vec<f64> = (0..nf)
-            .flat_map(|cj| targets.iter().map(move |&t| (t, cj)))
-            .map(|(t, cj)| cols[cj * rows + t])
-            .collect();
+        // one pooled buffer for the iteration's work arrays
+        let mut work = dense::pool::take(nt * nf + 2 * nf * nf + 4 * nf);
+        let [jm, jtj, jtr, diag, lhs, scratch, step] =
+            dense::raw::carve(&mut work, [nt * nf, nf * nf, nf, nf, nf * nf, nf, nf]);
+        for (cj, col) in jm.chunks_exact_mut(nt.max(1)).enumerate() {
+            for (v, &t) in col.iter_mut().zip(&targets) {
+                *v = cols[cj * rows + t];
+            }
+        }
         dense::pool::give(cols);
+        let jm = &*jm;
         let col = |c: usize| &jm[c * nt..(c + 1) * nt];
         let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0, |s, (x, y)| s + x * y);
-        let jtj: Vec<f64> = (0..nf * nf)
-            .map(|e| dot(col(e % nf), col(e / nf)))
-            .collect();
-        let jtr: Vec<f64> = (0..nf).map(|i| dot(col(i), &r)).collect();
-        let diag: Vec<f64> = (0..nf).map(|i| jtj[i * nf + i].max(1e-300)).collect();
+        for (e, v) in jtj.iter_mut().enumerate() {
+            *v = dot(col(e % nf), col(e / nf));
+        }
+        for (i, v) in jtr.iter_mut().enumerate() {
+            *v = dot(col(i), &r);
+        }
+        for (i, v) in diag.iter_mut().enumerate() {
+            *v = jtj[i * nf + i].max(1e-300);
+        }
         let mut improved = false;
         // a polishing step at rounding level either helps at once or not at
         // all: do not spend damping trials on noise
         let trials = if polish > 0 { 1 } else { 30 };
-        let mut lhs = vec![0.0; nf * nf];
-        let mut scratch = vec![0.0; nf];
         for _ in 0..trials {
             for (e, v) in lhs.iter_mut().enumerate() {
                 let (i, k) = (e % nf, e / nf);
                 *v = jtj[e] + if i == k { lambda * diag[i] } else { 0.0 };
             }
-            let Ok(lu) = Lu::new(MatRef::from_column_major_slice(&lhs, nf, nf)) else {
+            let Ok(lu) = Lu::new(MatRef::from_column_major_slice(lhs, nf, nf)) else {
                 lambda *= 10.0;
                 continue;
             };
-            let mut step = jtr.clone();
-            lu.solve_raw(nf, &mut step, &mut scratch);
+            step.copy_from_slice(jtr);
+            lu.solve_raw(nf, step, scratch);
             let (mut xt, mut ut) = (x.clone(), u.clone());
             for (k, var) in free.iter().enumerate() {
                 match *var {
@@ -316,6 +324,7 @@ pub fn trim<M: Dynamics + ?Sized>(
             }
             lambda *= 4.0;
         }
+        dense::pool::give(work);
         if !improved {
             break;
         }

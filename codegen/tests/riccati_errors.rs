@@ -7,7 +7,9 @@
 
 use faer::Mat;
 use gainsched_codegen::dense::from_rows;
-use gainsched_codegen::design::riccati::{solve, RiccatiError, RiccatiProblem, RiccatiSolution};
+use gainsched_codegen::design::riccati::{
+    solve, solve_weighted, RiccatiError, RiccatiProblem, RiccatiSolution, Weights,
+};
 use gainsched_codegen::design::TimeDomain;
 
 fn eye(n: usize) -> Mat<f64> {
@@ -26,14 +28,28 @@ fn run(
     r: &Mat<f64>,
     s: Option<&Mat<f64>>,
 ) -> Result<RiccatiSolution, RiccatiError> {
-    solve(&RiccatiProblem {
+    let direct = solve(&RiccatiProblem {
         domain,
         a: a.as_ref(),
         b: b.as_ref(),
         q: q.as_ref(),
         r: r.as_ref(),
         s: s.map(|s| s.as_ref()),
-    })
+    });
+    // weights that pass their own checks: the schedule's path (checked
+    // once, then solve_weighted) gives the same refusal or the same bits
+    if let Ok(w) = Weights::new(q.as_ref(), r.as_ref(), s.map(|s| s.as_ref())) {
+        match (&direct, solve_weighted(domain, a.as_ref(), b.as_ref(), &w)) {
+            (Ok(x), Ok(y)) => {
+                assert_eq!(x.p, y.p);
+                assert_eq!(x.k, y.k);
+            }
+            // by message: a NaN in the error is not equal to itself
+            (Err(x), Err(y)) => assert_eq!(x.to_string(), y.to_string()),
+            (x, y) => panic!("solve gave {x:?}, solve_weighted {y:?}"),
+        }
+    }
+    direct
 }
 
 /// The error of a problem that must be refused, with its message printed.

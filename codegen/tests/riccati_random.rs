@@ -16,6 +16,10 @@
 //!   `X = Re(U2 U1^-1)` is solved in complex arithmetic; here
 //!   `A~ = A - B R^-1 S'`, `G = B R^-1 B'`, `H = Q - S R^-1 S'`.
 //!
+//! Each is also solved through [`gainsched_codegen::design::riccati::Weights`]
+//! and `solve_weighted` (the gain schedule's path, weights checked once),
+//! which must return the same bits.
+//!
 //! The data come from a SplitMix64 generator (Steele, Lea, Flood 2014) and
 //! Box-Muller normals, with moderately scaled entries: `A~` has entries
 //! `N(0, 1/n)` (spectrum roughly in the unit disk), then shifted
@@ -32,7 +36,9 @@
 
 use faer::prelude::*;
 use faer::{c64, Mat, MatRef};
-use gainsched_codegen::design::riccati::{solve, RiccatiProblem, RiccatiSolution};
+use gainsched_codegen::design::riccati::{
+    solve, solve_weighted, RiccatiProblem, RiccatiSolution, Weights,
+};
 use gainsched_codegen::design::TimeDomain;
 
 const RESIDUAL_TARGET: f64 = 1e-10;
@@ -328,6 +334,19 @@ fn run(cases: &[Case]) {
             s: d.s.as_ref().map(|s| s.as_ref()),
         })
         .unwrap_or_else(|e| panic!("{name}: solver failed: {e}"));
+        // the schedule's path: weights checked once, then solve_weighted;
+        // it must give the same bits
+        let w = Weights::new(d.q.as_ref(), d.r.as_ref(), d.s.as_ref().map(|s| s.as_ref()))
+            .unwrap_or_else(|e| panic!("{name}: weights refused: {e}"));
+        let again = solve_weighted(case.domain, d.a.as_ref(), d.b.as_ref(), &w)
+            .unwrap_or_else(|e| panic!("{name}: solve_weighted failed: {e}"));
+        assert_eq!(again.p, sol.p, "{name}: P of solve_weighted");
+        assert_eq!(again.k, sol.k, "{name}: K of solve_weighted");
+        assert_eq!(again.residual.to_bits(), sol.residual.to_bits(), "{name}");
+        assert_eq!(
+            again.closed_loop_eigenvalues, sol.closed_loop_eigenvalues,
+            "{name}"
+        );
         let res = relative_residual(case.domain, &d, &sol.p);
         let acl = &d.a - &d.b * &sol.k;
         let margin = spectral_margin(case.domain, &acl);
