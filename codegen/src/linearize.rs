@@ -41,6 +41,32 @@ pub fn zoh(
     b: MatRef<'_, f64>,
     rate_hz: f64,
 ) -> Result<(Mat<f64>, Mat<f64>), DiscretizeError> {
+    let (n, m) = (a.nrows(), b.ncols());
+    let e = zoh_exp(a, b, rate_hz)?;
+    let (ad, bd) = zoh_parts(&e, n, m);
+    let ad = ad.to_owned();
+    let bd = bd.to_owned();
+    dense::pool::give(e);
+    Ok((ad, bd))
+}
+
+/// `A_d` and `B_d` as views of the exponential returned by [`zoh_exp`].
+pub fn zoh_parts(e: &[f64], n: usize, m: usize) -> (MatRef<'_, f64>, MatRef<'_, f64>) {
+    let nn = n + m;
+    (
+        MatRef::from_column_major_slice_with_stride(e, n, n, nn),
+        MatRef::from_column_major_slice_with_stride(&e[n * nn..], n, m, nn),
+    )
+}
+
+/// The column-major `(n + m) x (n + m)` exponential of [`zoh`], from the
+/// buffer pool (give it back when done): the same bits as `zoh`'s
+/// matrices, without their allocations.
+pub fn zoh_exp(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    rate_hz: f64,
+) -> Result<Vec<f64>, DiscretizeError> {
     if !(rate_hz.is_finite() && rate_hz > 0.0) {
         return Err(DiscretizeError::BadRate(rate_hz));
     }
@@ -51,17 +77,15 @@ pub fn zoh(
     let t = 1.0 / rate_hz;
     // [[A T, B T], [0, 0]], column-major
     let nn = n + m;
-    let mut aug = vec![0.0; nn * nn];
+    let mut aug = dense::pool::take(nn * nn);
     for (j, col) in aug.chunks_exact_mut(nn).enumerate() {
         for (i, v) in col[..n].iter_mut().enumerate() {
             *v = if j < n { a[(i, j)] } else { b[(i, j - n)] } * t;
         }
     }
-    let e = expm_raw(&aug, nn)?;
-    let ad = Mat::from_fn(n, n, |i, j| e[j * nn + i]);
-    let bd = Mat::from_fn(n, m, |i, j| e[(n + j) * nn + i]);
-    dense::pool::give(e);
-    Ok((ad, bd))
+    let e = expm_raw(&aug, nn);
+    dense::pool::give(aug);
+    e
 }
 
 /// Pade coefficients `b_0..b_m` for `m = 3, 5, 7, 9, 13` and the largest

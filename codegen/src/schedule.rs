@@ -12,8 +12,8 @@ use crate::dense;
 use crate::design::certify;
 use crate::design::riccati::{self, RiccatiProblem, RiccatiSolution};
 use crate::design::TimeDomain;
-use crate::linearize::{linearize, zoh};
-use crate::model::Dynamics;
+use crate::linearize::{linearize, zoh, zoh_exp, zoh_parts};
+use crate::model::{self, Dynamics};
 use crate::spec::{ModelSpec, Spec};
 use crate::trim::{trim, TrimPoint, TrimSpec};
 use faer::{Mat, MatRef};
@@ -137,6 +137,8 @@ pub(crate) fn label(spec: &Spec, values: &[f64]) -> String {
 }
 
 struct Trimmed {
+    /// The node's label (made once, for the trim's messages and the result).
+    label: String,
     x: Vec<f64>,
     u: Vec<f64>,
     residual: f64,
@@ -175,6 +177,7 @@ fn trim_line(spec: &Spec, line: &[Vec<usize>]) -> Vec<Result<Trimmed, PointFailu
                     .map(|tp: TrimPoint| {
                         warm = Some(tp.free_values.clone());
                         Trimmed {
+                            label: lbl.clone(),
                             x: tp.x,
                             u: tp.u,
                             residual: tp.target_residual,
@@ -187,6 +190,7 @@ fn trim_line(spec: &Spec, line: &[Vec<usize>]) -> Vec<Result<Trimmed, PointFailu
                     })
             }
             ModelSpec::Linear(_) => Ok(Trimmed {
+                label: lbl,
                 x: vec![0.0; spec.states.len()],
                 u: vec![0.0; spec.inputs.len()],
                 residual: 0.0,
@@ -294,7 +298,7 @@ pub fn run(spec: &Spec) -> Result<GridResult, GridError> {
                 .zip(idx)
                 .map(|(a, &i)| a.breakpoints[i])
                 .collect();
-            let lbl = label(spec, &values);
+            let lbl = t.label;
             let fail = |cause: String| PointFailure {
                 label: lbl.clone(),
                 cause,
@@ -409,27 +413,9 @@ fn midpoint_checks(
                 }
                 ModelSpec::Linear(_) => (vec![0.0; spec.states.len()], vec![0.0; spec.inputs.len()]),
             };
-            let (a, b) = match &spec.model {
-                ModelSpec::Nonlinear(_) => jacobians_at(spec, 0, &x, &u),
-                ModelSpec::Linear(ms) if ms.len() == 1 => (ms[0].a().clone(), ms[0].b().clone()),
-                ModelSpec::Linear(ms) => {
-                    // interpolate the user's matrices like the gain
-                    let mut a = Mat::<f64>::zeros(spec.states.len(), spec.states.len());
-                    let mut b = Mat::<f64>::zeros(spec.states.len(), spec.inputs.len());
-                    for &c in &corners {
-                        a = dense::axpy(a.as_ref(), w, ms[c].a().as_ref());
-                        b = dense::axpy(b.as_ref(), w, ms[c].b().as_ref());
-                    }
-                    (a, b)
-                }
-            };
-            let (da, db) = match spec.rate_hz {
-                None => (a, b),
-                Some(hz) => zoh(a.as_ref(), b.as_ref(), hz).map_err(|e| fail(e.to_string()))?,
-            };
             // the corners' gains averaged entry by entry, in corner order
             let (ns, ni) = (spec.states.len(), spec.inputs.len());
-            let mut k = vec![0.0; ni * ns];
+            let mut k = dense::pool::take(ni * ns);
             for &c in &corners {
                 let kc = nodes[c].lqr.k.as_ref();
                 for (j, col) in k.chunks_exact_mut(ni.max(1)).enumerate() {
@@ -438,12 +424,33 @@ fn midpoint_checks(
                     }
                 }
             }
-            let k = MatRef::from_column_major_slice(&k, ni, ns);
-            let acl = dense::closed_loop(da.as_ref(), db.as_ref(), k);
-            let eig = certify::eigenvalues(MatRef::from_column_major_slice(&acl, ns, ns));
-            dense::pool::give(acl);
-            let eig = eig.ok_or_else(|| fail("eigenvalues did not converge".into()))?;
-            let margin = certify::stability_margin(domain, &eig);
+            let kr = MatRef::from_column_major_slice(&k, ni, ns);
+            let margin = match &spec.model {
+                ModelSpec::Nonlinear(model) => {
+                    let mut jac = dense::pool::take(ns * (ns + ni));
+                    model::jacobians_into(model, &x, &u, &mut jac);
+                    let a = MatRef::from_column_major_slice(&jac[..ns * ns], ns, ns);
+                    let b = MatRef::from_column_major_slice(&jac[ns * ns..], ns, ni);
+                    let margin = frozen_margin(spec, domain, a, b, kr);
+                    dense::pool::give(jac);
+                    margin
+                }
+                ModelSpec::Linear(ms) if ms.len() == 1 => {
+                    frozen_margin(spec, domain, ms[0].a().as_ref(), ms[0].b().as_ref(), kr)
+                }
+                ModelSpec::Linear(ms) => {
+                    // interpolate the user's matrices like the gain
+                    let mut a = Mat::<f64>::zeros(ns, ns);
+                    let mut b = Mat::<f64>::zeros(ns, ni);
+                    for &c in &corners {
+                        a = dense::axpy(a.as_ref(), w, ms[c].a().as_ref());
+                        b = dense::axpy(b.as_ref(), w, ms[c].b().as_ref());
+                    }
+                    frozen_margin(spec, domain, a.as_ref(), b.as_ref(), kr)
+                }
+            };
+            dense::pool::give(k);
+            let margin = margin.map_err(fail)?;
             let stable = match domain {
                 TimeDomain::Continuous => margin < 0.0,
                 TimeDomain::Discrete => margin < 1.0,
@@ -471,6 +478,32 @@ fn midpoint_checks(
         });
     }
     Ok(results.into_iter().filter_map(Result::ok).collect())
+}
+
+/// The stability margin of the loop `(A, B)` (continuous; discretized at the
+/// spec's rate) closed with the gain `k`.
+fn frozen_margin(
+    spec: &Spec,
+    domain: TimeDomain,
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    k: MatRef<'_, f64>,
+) -> Result<f64, String> {
+    let n = a.nrows();
+    let acl = match spec.rate_hz {
+        None => dense::closed_loop(a, b, k),
+        Some(hz) => {
+            let e = zoh_exp(a, b, hz).map_err(|e| e.to_string())?;
+            let (da, db) = zoh_parts(&e, n, b.ncols());
+            let acl = dense::closed_loop(da, db, k);
+            dense::pool::give(e);
+            acl
+        }
+    };
+    let eig = certify::eigenvalues(MatRef::from_column_major_slice(&acl, n, n));
+    dense::pool::give(acl);
+    let eig = eig.ok_or_else(|| "eigenvalues did not converge".to_string())?;
+    Ok(certify::stability_margin(domain, &eig))
 }
 
 /// The free trim variables' values at a node, in `spec.trim.free` order.

@@ -67,6 +67,14 @@ pub fn jacobians<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64]) -> (Mat<
     (a, b)
 }
 
+/// [`jacobians`] into the column-major buffer `out` of `nx` rows: the
+/// columns of `A`, then those of `B` (the same bits).
+pub fn jacobians_into<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64], out: &mut [f64]) {
+    let (n, m) = (model.nx(), model.nu());
+    let vars: Vec<usize> = (0..n + m).collect();
+    columns::<M, LANES>(model, x, u, &vars, false, |c, i, d| out[c * n + i] = d);
+}
+
 /// `f(x, u)` followed by the model's outputs (see [`Dynamics::output_names`]).
 pub fn extended_derivative<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64]) -> Vec<f64> {
     let n = model.nx();
