@@ -398,9 +398,10 @@ pub mod raw {
 /// A grid node's trim, ZOH, Riccati solve and checks need a few dozen small
 /// work buffers; taking them from the system allocator (glibc's `calloc`
 /// and `free`, a few hundred instructions each) cost about a fifth of the
-/// pipeline. [`take`] hands out a zeroed buffer, reusing one that [`give`]
-/// returned on the same thread (each rayon worker keeps its own), so the
-/// contents never depend on the thread or on earlier work.
+/// pipeline. [`take`](pool::take) hands out a zeroed buffer, reusing one
+/// that [`give`](pool::give) returned on the same thread (each rayon worker
+/// keeps its own), so the contents never depend on the thread or on earlier
+/// work.
 pub mod pool {
     use std::cell::RefCell;
 
