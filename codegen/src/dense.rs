@@ -44,34 +44,42 @@ fn mul_into(c: &mut Mat<f64>, a: &Mat<f64>, b: MatRef<'_, f64>) {
     );
     let (n, p, m) = (a.nrows(), a.ncols(), b.ncols());
     for j in 0..m {
-        let cj = c.col_as_slice_mut(j);
-        cj.fill(0.0);
-        let mut k = 0;
-        while k + 4 <= p {
-            let (b0, b1, b2, b3) = (b[(k, j)], b[(k + 1, j)], b[(k + 2, j)], b[(k + 3, j)]);
-            let (a0, a1, a2, a3) = (
-                &a.col_as_slice(k)[..n],
-                &a.col_as_slice(k + 1)[..n],
-                &a.col_as_slice(k + 2)[..n],
-                &a.col_as_slice(k + 3)[..n],
-            );
-            for i in 0..n {
-                let mut t = cj[i];
-                t += a0[i] * b0;
-                t += a1[i] * b1;
-                t += a2[i] * b2;
-                t += a3[i] * b3;
-                cj[i] = t;
-            }
-            k += 4;
+        column(
+            &mut c.col_as_slice_mut(j)[..n],
+            p,
+            |k| &a.col_as_slice(k)[..n],
+            |k| b[(k, j)],
+        );
+    }
+}
+
+/// One column of a product, `c_j = sum_k a_k b_kj` with `k` increasing,
+/// four `k` per pass over `c_j` (the order of the plain loop): the kernel
+/// of [`mul`] and [`raw::mul`], so both give the same bits.
+#[inline(always)]
+fn column<'a>(cj: &mut [f64], p: usize, a: impl Fn(usize) -> &'a [f64], b: impl Fn(usize) -> f64) {
+    let n = cj.len();
+    cj.fill(0.0);
+    let mut k = 0;
+    while k + 4 <= p {
+        let (b0, b1, b2, b3) = (b(k), b(k + 1), b(k + 2), b(k + 3));
+        let (a0, a1, a2, a3) = (&a(k)[..n], &a(k + 1)[..n], &a(k + 2)[..n], &a(k + 3)[..n]);
+        for i in 0..n {
+            let mut t = cj[i];
+            t += a0[i] * b0;
+            t += a1[i] * b1;
+            t += a2[i] * b2;
+            t += a3[i] * b3;
+            cj[i] = t;
         }
-        while k < p {
-            let bk = b[(k, j)];
-            for (ci, aik) in cj.iter_mut().zip(a.col_as_slice(k)) {
-                *ci += aik * bk;
-            }
-            k += 1;
+        k += 4;
+    }
+    while k < p {
+        let bk = b(k);
+        for (ci, x) in cj.iter_mut().zip(a(k)) {
+            *ci += x * bk;
         }
+        k += 1;
     }
 }
 
@@ -317,32 +325,7 @@ pub mod raw {
             return;
         }
         for (cj, bj) in c.chunks_exact_mut(n).zip(b.chunks_exact(p)) {
-            cj.fill(0.0);
-            let mut k = 0;
-            while k + 4 <= p {
-                let (b0, b1, b2, b3) = (bj[k], bj[k + 1], bj[k + 2], bj[k + 3]);
-                let a0 = &a[k * n..(k + 1) * n];
-                let a1 = &a[(k + 1) * n..(k + 2) * n];
-                let a2 = &a[(k + 2) * n..(k + 3) * n];
-                let a3 = &a[(k + 3) * n..(k + 4) * n];
-                let cj = &mut cj[..n];
-                for i in 0..n {
-                    let mut t = cj[i];
-                    t += a0[i] * b0;
-                    t += a1[i] * b1;
-                    t += a2[i] * b2;
-                    t += a3[i] * b3;
-                    cj[i] = t;
-                }
-                k += 4;
-            }
-            while k < p {
-                let bk = bj[k];
-                for (ci, x) in cj.iter_mut().zip(&a[k * n..(k + 1) * n]) {
-                    *ci += x * bk;
-                }
-                k += 1;
-            }
+            super::column(cj, p, |k| &a[k * n..(k + 1) * n], |k| bj[k]);
         }
     }
 

@@ -343,12 +343,7 @@ impl Weights {
         r: MatRef<'_, f64>,
         s: Option<MatRef<'_, f64>>,
     ) -> Result<Self, RiccatiError> {
-        let (n, m) = (q.nrows(), r.nrows());
-        check_shape("Q", q, (n, n), "one row and column per state")?;
-        check_shape("R", r, (m, m), "one row and column per input")?;
-        if let Some(s) = s {
-            check_shape("S", s, (n, m), "one row per state, one column per input")?;
-        }
+        check_weight_shapes(q, r, s, q.nrows(), r.nrows())?;
         Ok(Self {
             q: q.to_owned(),
             r: r.to_owned(),
@@ -409,6 +404,22 @@ impl Checked {
     }
 }
 
+/// `Q` must be `n x n`, `R` `m x m` and `S` `n x m`.
+fn check_weight_shapes(
+    q: MatRef<'_, f64>,
+    r: MatRef<'_, f64>,
+    s: Option<MatRef<'_, f64>>,
+    n: usize,
+    m: usize,
+) -> Result<(), RiccatiError> {
+    check_shape("Q", q, (n, n), "one row and column per state")?;
+    check_shape("R", r, (m, m), "one row and column per input")?;
+    if let Some(s) = s {
+        check_shape("S", s, (n, m), "one row per state, one column per input")?;
+    }
+    Ok(())
+}
+
 /// The shapes of the problem and the finiteness of `A` and `B`: the checks
 /// of [`solve`] that come before the weights'.
 fn check_problem(pr: &RiccatiProblem<'_>) -> Result<(), RiccatiError> {
@@ -416,11 +427,7 @@ fn check_problem(pr: &RiccatiProblem<'_>) -> Result<(), RiccatiError> {
     check_shape("A", pr.a, (n, n), "A must be square")?;
     let m = pr.b.ncols();
     check_shape("B", pr.b, (n, m), "B needs one row per state")?;
-    check_shape("Q", pr.q, (n, n), "one row and column per state")?;
-    check_shape("R", pr.r, (m, m), "one row and column per input")?;
-    if let Some(s) = pr.s {
-        check_shape("S", s, (n, m), "one row per state, one column per input")?;
-    }
+    check_weight_shapes(pr.q, pr.r, pr.s, n, m)?;
     if m == 0 {
         return Err(RiccatiError::Dimension {
             matrix: "B",
