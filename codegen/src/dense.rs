@@ -395,9 +395,17 @@ pub mod pool {
         static FREE: RefCell<Vec<Vec<f64>>> = const { RefCell::new(Vec::new()) };
     }
 
-    /// A buffer of `len` zeros.
+    /// A buffer of `len` zeros: the most recently given buffer that holds
+    /// `len` without growing (a smaller one would be reallocated and copied),
+    /// else a new one.
     pub fn take(len: usize) -> Vec<f64> {
-        let mut v = FREE.with(|f| f.borrow_mut().pop()).unwrap_or_default();
+        let mut v = FREE
+            .with(|f| {
+                let mut f = f.borrow_mut();
+                let fit = f.iter().rposition(|v| v.capacity() >= len)?;
+                Some(f.swap_remove(fit))
+            })
+            .unwrap_or_else(|| Vec::with_capacity(len));
         v.clear();
         v.resize(len, 0.0);
         v
@@ -759,10 +767,53 @@ impl Lu {
         else {
             return;
         };
-        if self.n != N {
+        if self.n != N || N == 0 {
             return;
         }
-        for xj in x.as_chunks_mut::<N>().0 {
+        // `N` right-hand sides at a time, held by rows (`rows[i][j]` is entry
+        // `perm[i]` of column `j`): every update below is then one operation
+        // on a row of `N` columns, which the compiler vectorizes, and each
+        // entry still receives the textbook column's updates in its order.
+        let mut groups = x.chunks_exact_mut(N * N);
+        for group in &mut groups {
+            let Some(cols) = sq::square_mut::<N>(group) else {
+                return;
+            };
+            let mut rows = [[0.0f64; N]; N];
+            for (row, &p) in rows.iter_mut().zip(perm) {
+                for (r, col) in row.iter_mut().zip(cols.iter()) {
+                    *r = col[p];
+                }
+            }
+            for k in 0..N {
+                let rk = rows[k];
+                for i in k + 1..N {
+                    let l = lu[k][i];
+                    for (r, v) in rows[i].iter_mut().zip(&rk) {
+                        *r -= l * v;
+                    }
+                }
+            }
+            for k in (0..N).rev() {
+                let d = lu[k][k];
+                for r in &mut rows[k] {
+                    *r /= d;
+                }
+                let rk = rows[k];
+                for i in 0..k {
+                    let u = lu[k][i];
+                    for (r, v) in rows[i].iter_mut().zip(&rk) {
+                        *r -= u * v;
+                    }
+                }
+            }
+            for (j, col) in cols.iter_mut().enumerate() {
+                for (c, row) in col.iter_mut().zip(&rows) {
+                    *c = row[j];
+                }
+            }
+        }
+        for xj in groups.into_remainder().as_chunks_mut::<N>().0 {
             let mut y = [0.0f64; N];
             for (yi, &p) in y.iter_mut().zip(perm) {
                 *yi = xj[p];
@@ -1118,6 +1169,16 @@ mod tests {
         l1.solve_raw(n, &mut x1, &mut vec![0.0; n]);
         l2.solve_fixed::<7>(&mut x2);
         assert!(x1.iter().zip(&x2).all(|(x, y)| x.to_bits() == y.to_bits()));
+        // two groups of 7 right-hand sides (solved by rows) and 3 more (by
+        // columns), entries over eight decades
+        let wide: Vec<f64> = (0..n * (2 * n + 3))
+            .map(|e| ((e * 29 % 31) as f64 - 15.0) * 10f64.powi((e % 9) as i32 - 4))
+            .collect();
+        let (mut x1, mut x2) = (wide.clone(), wide.clone());
+        l1.solve_raw(n, &mut x1, &mut vec![0.0; n]);
+        l2.solve_fixed::<7>(&mut x2);
+        assert!(x1.iter().zip(&x2).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert_ne!(x1, wide);
         let same = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits());
         let (mut t1, mut t2) = (vec![0.0; n * n], vec![0.0; n * n]);
         sq::transpose(n, &a, &mut t1);

@@ -628,8 +628,19 @@ fn discrete_assess(
     pr: &RiccatiProblem<'_>,
     p: MatRef<'_, f64>,
 ) -> Result<(Vec<f64>, f64, Mat<f64>), RiccatiError> {
+    dense::by_size!(pr.a.nrows(), discrete_assess_sized(pr, p))
+}
+
+/// [`discrete_assess`] for the state dimension `size` (see [`dense::Size`]:
+/// with `n` a compile-time constant the kernels unroll; same operations in
+/// the same order, so the same bits for every instance).
+fn discrete_assess_sized<S: dense::Size>(
+    size: S,
+    pr: &RiccatiProblem<'_>,
+    p: MatRef<'_, f64>,
+) -> Result<(Vec<f64>, f64, Mat<f64>), RiccatiError> {
     use dense::raw;
-    let (n, m) = (pr.a.nrows(), pr.b.ncols());
+    let (n, m) = (size.get(), pr.b.ncols());
     let (nn, nm, mm) = (n * n, n * m, m * m);
     let mut buf = dense::pool::take(5 * nn + 6 * nm + mm + m);
     let [ac, at, pc, pa, atpa, bc, bt, pb, pbt, rhs, rhst, btpb, scratch] = raw::carve(
@@ -671,9 +682,9 @@ fn discrete_assess(
     lu.solve_raw(m, rhs, scratch);
     let k = rhs;
     // A'PA, and rhs' K into pa (free after A'PA)
-    raw::mul(n, n, pc, ac, pa);
-    raw::transpose(n, n, ac, at);
-    raw::mul(n, n, at, pa, atpa);
+    size.mul(pc, ac, pa);
+    size.transpose(ac, at);
+    size.mul(at, pa, atpa);
     let quad = pa;
     raw::mul(n, m, rhst, k, quad);
     let mut res = dense::pool::take(nn);
