@@ -7,6 +7,7 @@ use crate::schedule::{self, GridError, GridResult};
 use crate::spec::{ReadError, Spec};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 /// A generated schedule.
 #[derive(Debug, Clone)]
@@ -25,6 +26,38 @@ pub struct Generated {
     pub mpc: Option<crate::design::mpc::MpcDesign>,
     /// Size in bytes of the MPC tables (0 without MPC).
     pub mpc_bytes: usize,
+    /// How long each stage took (never part of the output: the same spec
+    /// gives the same bytes whatever these say).
+    pub timings: Timings,
+}
+
+/// Wall-clock time of the stages of one generation.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timings {
+    /// Reading and checking the spec (zero when [`generate`] is handed a
+    /// parsed [`Spec`]).
+    pub read: Duration,
+    /// The grid pipeline ([`schedule::run`]): trims, exact linearizations,
+    /// zero-order holds, Riccati solves and their checks, midpoint checks.
+    pub pipeline: Duration,
+    /// The MPC design (zero without an `[mpc]` section).
+    pub mpc: Duration,
+    /// Emitting and formatting the module, and the report.
+    pub emission: Duration,
+}
+
+impl Timings {
+    /// One line for people: `read 0.3 ms, pipeline 71.2 ms, ...`.
+    pub fn describe(&self) -> String {
+        let ms = |d: Duration| d.as_secs_f64() * 1e3;
+        format!(
+            "read {:.2} ms, pipeline {:.2} ms, MPC {:.2} ms, emission {:.2} ms",
+            ms(self.read),
+            ms(self.pipeline),
+            ms(self.mpc),
+            ms(self.emission)
+        )
+    }
 }
 
 /// Why generation failed.
@@ -54,7 +87,10 @@ pub enum GenerateError {
 
 /// Runs the pipeline and emits the module.
 pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
+    let start = Instant::now();
     let grid = schedule::run(spec)?;
+    let pipeline = start.elapsed();
+    let start = Instant::now();
     let mpc = match spec.mpc {
         Some(_) => Some(
             crate::design::mpc::design(spec, None)
@@ -62,6 +98,8 @@ pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
         ),
         None => None,
     };
+    let mpc_time = start.elapsed();
+    let start = Instant::now();
     let source = format!(
         "{}{}",
         emit::header(spec, mpc.as_ref()),
@@ -97,6 +135,7 @@ pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
             d.qp.nx
         );
     }
+    let emission = start.elapsed();
     Ok(Generated {
         file_name: format!("{}.rs", spec.name),
         source,
@@ -105,6 +144,12 @@ pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
         table_bytes,
         mpc,
         mpc_bytes,
+        timings: Timings {
+            read: Duration::ZERO,
+            pipeline,
+            mpc: mpc_time,
+            emission,
+        },
     })
 }
 
@@ -207,8 +252,12 @@ fn report(spec: &Spec, grid: &GridResult, table_bytes: usize) -> String {
 
 /// Reads a spec and generates it.
 pub fn generate_file(path: &Path) -> Result<Generated, GenerateError> {
+    let start = Instant::now();
     let spec = Spec::read(path)?;
-    generate(&spec)
+    let read = start.elapsed();
+    let mut g = generate(&spec)?;
+    g.timings.read = read;
+    Ok(g)
 }
 
 /// Writes `contents` to `path` atomically (temporary file in the same

@@ -59,6 +59,9 @@ enum Command {
         /// Write nothing; exit non-zero if `DIR/<name>.rs` differs from what would be generated.
         #[arg(long)]
         check: bool,
+        /// Print the wall-clock time of each stage (read, pipeline, MPC, emission) to stderr.
+        #[arg(long)]
+        timings: bool,
     },
     /// Solve the spec's MPC for one initial state with Clarabel, the runtime's ADMM and the LQR.
     Mpc {
@@ -122,9 +125,13 @@ fn run_generate(
     out: &std::path::Path,
     json_out: Option<&std::path::Path>,
     check: bool,
+    timings: bool,
 ) -> Result<(), String> {
     use gainsched_codegen::generate::{generate_file, write_if_changed};
     let g = generate_file(spec).map_err(|e| e.to_string())?;
+    if timings {
+        eprintln!("timings: {}", g.timings.describe());
+    }
     let target = out.join(&g.file_name);
     if check {
         let current = std::fs::read_to_string(&target).unwrap_or_default();
@@ -394,7 +401,8 @@ fn main() -> ExitCode {
             out,
             json,
             check,
-        } => run_generate(spec, out, json.as_deref(), *check),
+            timings,
+        } => run_generate(spec, out, json.as_deref(), *check, *timings),
         Command::Mpc {
             spec,
             x0,

@@ -325,6 +325,48 @@ fn generate_writes_module_json_and_report() {
 }
 
 #[test]
+fn generate_timings_go_to_stderr_and_change_nothing_else() {
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("gen-timings");
+    let _ = std::fs::remove_dir_all(&out);
+    let spec = schedules("robofly-hover.toml");
+    let dir = out.to_str().unwrap();
+    let plain = gainsched(&["generate", &spec, "--out", dir]);
+    assert!(plain.status.success());
+    assert!(plain.stderr.is_empty(), "no timings unless asked");
+    let module = std::fs::read_to_string(out.join("robofly_hover.rs")).unwrap();
+    let timed = gainsched(&["generate", &spec, "--out", dir, "--timings"]);
+    assert!(timed.status.success());
+    assert_eq!(
+        timed.stdout, plain.stdout,
+        "the report does not carry timings"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("robofly_hover.rs")).unwrap(),
+        module
+    );
+    let err = String::from_utf8(timed.stderr).unwrap();
+    let line = err.trim_end();
+    assert_eq!(err.lines().count(), 1, "one line: {err}");
+    // `timings: read X ms, pipeline X ms, MPC X ms, emission X ms`, each a
+    // non-negative number of milliseconds
+    let rest = line.strip_prefix("timings: ").expect(line);
+    let stages: Vec<(&str, f64)> = rest
+        .split(", ")
+        .map(|part| {
+            let (name, value) = part.split_once(' ').expect(part);
+            let ms: f64 = value.strip_suffix(" ms").expect(part).parse().expect(part);
+            (name, ms)
+        })
+        .collect();
+    let names: Vec<&str> = stages.iter().map(|s| s.0).collect();
+    assert_eq!(names, ["read", "pipeline", "MPC", "emission"]);
+    assert!(
+        stages.iter().all(|s| s.1 >= 0.0 && s.1.is_finite()),
+        "{line}"
+    );
+}
+
+#[test]
 fn generate_bad_spec_is_one_located_line_and_writes_nothing() {
     let spec = scratch(
         "bad-spec.toml",

@@ -9,11 +9,12 @@ Run from the repository root, after `bash tests/python/venv.sh`:
    directory: the same file with the breakpoints replaced (u from -0.5 to
    0.5 m/s and theta from -30 to 30 deg, 21 evenly spaced each) and the name
    changed to `envelope_21`.
-2. Times `target/release/gainsched generate <that spec> --out <tmp>` (under
+2. Times `target/release/gainsched generate <that spec> --out <tmp> --timings` (under
    $CARGO_TARGET_DIR instead of target/ when that is set, as cargo does) with
    RAYON_NUM_THREADS=1 (one core), wall clock around the subprocess, median of
    GAINSCHED_RUNS runs (each into a fresh output directory, so that every run
-   really writes its file), and runs it once more with --json for the per-node
+   really writes its file), reads the numeric pipeline's own time from the
+   `timings:` line on stderr, and runs it once more with --json for the per-node
    gains. The binary is built (cargo build --release -p gainsched-codegen) if
    it is missing or older than a source file of the codegen crate.
 3. Runs the same loop in NumPy/SciPy: the RoboFly 10-state model as in
@@ -30,10 +31,13 @@ Run from the repository root, after `bash tests/python/venv.sh`:
    (exit 1 if above K_TOLERANCE), and prints the timings, their ratio, the
    machine and the versions.
 
-The two times do not measure the same thing: the gainsched time is the whole
-CLI run (process start, spec parsing, design, midpoint checks, code emission
-and formatting, file write); the SciPy time is the numeric loop only.
-Nothing here asserts a timing.
+Two ratios are printed. The like-for-like one divides the SciPy loop by
+gainsched's own numeric pipeline (the same trim, linearize, ZOH, DARE,
+eigenvalue and midpoint work), which `gainsched generate --timings` measures
+in-process and prints to stderr; the issue's 20x target is about this pair.
+The conservative one divides it by the whole CLI run (process start, spec
+parsing, design, midpoint checks, MPC design, code emission and formatting,
+file write). Nothing here asserts a timing.
 
 Single core on both sides: gainsched through RAYON_NUM_THREADS=1; NumPy/SciPy
 through OPENBLAS_NUM_THREADS=1 (and the OMP/MKL/BLIS/vecLib equivalents), set
@@ -366,22 +370,31 @@ def gainsched_env():
     return env
 
 
+TIMINGS_LINE = re.compile(r"^timings: read [0-9.]+ ms, pipeline ([0-9.]+) ms,", re.M)
+
+
 def time_gainsched(spec_path, tmp):
-    """Wall-clock seconds of each timed `gainsched generate` run."""
+    """Wall-clock seconds of each timed `gainsched generate` run, and of the numeric
+    pipeline inside each run (from `--timings`)."""
     env = gainsched_env()
-    times = []
+    times, pipeline = [], []
     for run in range(GAINSCHED_RUNS + 1):  # run 0 is an untimed warm-up
         out = os.path.join(tmp, f"out-{run}")
-        cmd = [BINARY, "generate", spec_path, "--out", out]
+        cmd = [BINARY, "generate", spec_path, "--out", out, "--timings"]
         t0 = time.perf_counter()
         done = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         elapsed = time.perf_counter() - t0
         if done.returncode != 0:
             sys.stderr.write(done.stderr.decode())
             sys.exit(f"bench_schedule_vs_scipy.py: `{' '.join(cmd)}` failed")
+        found = TIMINGS_LINE.search(done.stderr.decode())
+        if found is None:
+            sys.stderr.write(done.stderr.decode())
+            sys.exit("bench_schedule_vs_scipy.py: no `timings:` line on gainsched's stderr")
         if run > 0:
             times.append(elapsed)
-    return times, done.stdout.decode()
+            pipeline.append(float(found.group(1)) * 1e-3)
+    return times, pipeline, done.stdout.decode()
 
 
 def time_process_start():
@@ -444,7 +457,7 @@ def main():
 
         print(f"timing `gainsched generate` on a {len(design['u'])} x {len(design['theta'])} "
               f"grid ({GAINSCHED_RUNS} runs + 1 warm-up, RAYON_NUM_THREADS=1) ...", flush=True)
-        gs_times, gs_report = time_gainsched(spec_path, tmp)
+        gs_times, gs_pipeline, gs_report = time_gainsched(spec_path, tmp)
         start_times = time_process_start()
         ours = gainsched_json(spec_path, tmp)
 
@@ -497,6 +510,7 @@ def main():
     # ---- report ----
     gs_med, sp_med = statistics.median(gs_times), statistics.median(sp_times)
     start_med = statistics.median(start_times)
+    pipe_med = statistics.median(gs_pipeline)
     median_index = sorted(range(SCIPY_RUNS), key=lambda r: sp_times[r])[SCIPY_RUNS // 2]
     median_run, median_time = sp_stages[median_index], sp_times[median_index]
     try:
@@ -520,22 +534,26 @@ def main():
           f"{n_nodes} nodes and {n_cells} cell midpoints, discrete-time at "
           f"{design['rate']:g} Hz")
     print()
-    print("NOTE: the gainsched time is the whole CLI run (process start, spec parsing, design,")
-    print("      midpoint checks, code emission and formatting, file write); the SciPy time is")
-    print("      the numeric loop only (trim, Jacobians, ZOH, DARE, eigenvalues, midpoint checks).")
+    print("NOTE: the SciPy time is the numeric loop only (trim, Jacobians, ZOH, DARE, eigenvalues,")
+    print("      midpoint checks); gainsched's numeric pipeline is the same work, timed inside the")
+    print("      process (--timings). The whole CLI run adds process start, spec parsing, the MPC")
+    print("      design, code emission and formatting, and the file write.")
     print()
     header = f"{'':<44} {'median':>12} {'min':>12} {'runs':>5}"
     print(header)
     print("-" * len(header))
     print(f"{'gainsched generate (whole CLI run)':<44} {ms(gs_med)} {ms(min(gs_times))} "
           f"{len(gs_times):>5}")
-    print(f"{'  of which process start (gainsched --version)':<44} {ms(start_med)} "
+    print(f"{'  of which the numeric pipeline (--timings)':<44} {ms(pipe_med)} "
+          f"{ms(min(gs_pipeline))} {len(gs_pipeline):>5}")
+    print(f"{'  process start alone (gainsched --version)':<44} {ms(start_med)} "
           f"{ms(min(start_times))} {len(start_times):>5}")
     print(f"{'NumPy/SciPy loop (numeric only)':<44} {ms(sp_med)} {ms(min(sp_times))} "
           f"{len(sp_times):>5}")
     print(f"{'  per node (incl. its share of midpoints)':<44} {ms(sp_med / n_nodes)}")
     print("-" * len(header))
-    print(f"SciPy / gainsched (medians): {sp_med / gs_med:.1f}x")
+    print(f"SciPy loop / gainsched pipeline, like for like (medians): {sp_med / pipe_med:.1f}x")
+    print(f"SciPy loop / whole gainsched CLI run (medians):          {sp_med / gs_med:.1f}x")
     print()
     print("SciPy loop by stage (the median run):")
     total = sum(median_run.values())
