@@ -13,7 +13,6 @@
 
 use crate::dense::{self, Lu};
 use crate::model::{extended_derivative, extended_jacobian_columns_into, Dynamics};
-use faer::MatRef;
 use std::collections::BTreeMap;
 
 /// What to trim: fixed values, free variables and the derivatives that must
@@ -252,6 +251,8 @@ pub fn trim<M: Dynamics + ?Sized>(
     // level (from there a Newton step converges at once, and the trim feeds
     // every later stage).
     let mut polish = 0;
+    // one factorization's buffers for every damped trial
+    let mut lu = Lu::identity(nf);
     loop {
         if inf(&r) <= spec.tolerance {
             if polish == 1 || inf(&r) == 0.0 {
@@ -302,10 +303,10 @@ pub fn trim<M: Dynamics + ?Sized>(
                 let (i, k) = (e % nf, e / nf);
                 *v = jtj[e] + if i == k { lambda * diag[i] } else { 0.0 };
             }
-            let Ok(lu) = Lu::new(MatRef::from_column_major_slice(lhs, nf, nf)) else {
+            if lu.refactor_raw(lhs).is_err() {
                 lambda *= 10.0;
                 continue;
-            };
+            }
             step.copy_from_slice(jtr);
             lu.solve_raw(nf, step, scratch);
             let (mut xt, mut ut) = (x.clone(), u.clone());

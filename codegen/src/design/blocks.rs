@@ -73,9 +73,12 @@ pub fn of_matrix(a: MatRef<'_, f64>) -> Vec<Vec<usize>> {
 
 /// The principal submatrix `a[idx, idx]`, column-major.
 pub fn gather(a: MatRef<'_, f64>, idx: &[usize]) -> Vec<f64> {
-    idx.iter()
-        .flat_map(|&j| idx.iter().map(move |&i| a[(i, j)]))
-        .collect()
+    // allocated once at its length (a collected `flat_map` grows step by step)
+    let mut out = Vec::with_capacity(idx.len() * idx.len());
+    for &j in idx {
+        out.extend(idx.iter().map(|&i| a[(i, j)]));
+    }
+    out
 }
 
 /// The principal submatrix `a[idx, idx]` as a matrix.

@@ -145,9 +145,9 @@ impl<S: dense::Size> Step for Doubler<S> {
     fn step(&mut self) -> Result<(f64, f64, bool), dense::Singular> {
         let (size, n) = (self.size, self.size.get());
         let nn = n * n;
-        let [s0, s1, s2, w, wa, wg, t1, t2, at, s9, s10, s11, scratch] = dense::raw::carve(
+        let [s0, s1, s2, w, wag, t1, t2, at, s9, s10, s11, scratch] = dense::raw::carve(
             &mut self.buf,
-            [nn, nn, nn, nn, nn, nn, nn, nn, nn, nn, nn, nn, n],
+            [nn, nn, nn, nn, 2 * nn, nn, nn, nn, nn, nn, nn, n],
         );
         let (a, g, h, a_next, g_next, h_next) = if self.next_first {
             (s9, s10, s11, s0, s1, s2)
@@ -160,10 +160,12 @@ impl<S: dense::Size> Step for Doubler<S> {
             w[i * n + i] += 1.0;
         }
         size.factor(lu, w)?;
+        // W^-1 [A G] in one substitution over both
+        let (wa, wg) = wag.split_at_mut(nn);
         wa.copy_from_slice(a);
-        size.solve(lu, wa, scratch);
         wg.copy_from_slice(g);
-        size.solve(lu, wg, scratch);
+        size.solve(lu, wag, scratch);
+        let (wa, wg) = wag.split_at_mut(nn);
         // A W^-1 A
         size.mul(a, wa, a_next);
         // G + (A W^-1 G) A'
