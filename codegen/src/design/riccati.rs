@@ -671,12 +671,16 @@ fn discrete_assess_sized<S: dense::Size>(
             }
         }
     }
-    let lu = Lu::new(MatRef::from_column_major_slice(btpb, m, m)).map_err(|e| {
-        RiccatiError::Breakdown {
-            what: "R + B'PB",
-            pivot_ratio: e.pivot_ratio,
+    let lu = match Lu::new(MatRef::from_column_major_slice(btpb, m, m)) {
+        Ok(lu) => lu,
+        Err(e) => {
+            dense::pool::give(buf);
+            return Err(RiccatiError::Breakdown {
+                what: "R + B'PB",
+                pivot_ratio: e.pivot_ratio,
+            });
         }
-    })?;
+    };
     raw::transpose(m, n, rhs, rhst);
     // rhs becomes K
     lu.solve_raw(m, rhs, scratch);
