@@ -773,15 +773,12 @@ impl Lu {
         // `N` right-hand sides at a time, held by rows (`rows[i][j]` is entry
         // `perm[i]` of column `j`): every update below is then one operation
         // on a row of `N` columns, which the compiler vectorizes, and each
-        // entry still receives the textbook column's updates in its order.
-        let mut groups = x.chunks_exact_mut(N * N);
-        for group in &mut groups {
-            let Some(cols) = sq::square_mut::<N>(group) else {
-                return;
-            };
+        // entry still receives the textbook column's updates in its order. A
+        // last group of fewer columns leaves the rest of each row at zero.
+        for group in x.as_chunks_mut::<N>().0.chunks_mut(N) {
             let mut rows = [[0.0f64; N]; N];
             for (row, &p) in rows.iter_mut().zip(perm) {
-                for (r, col) in row.iter_mut().zip(cols.iter()) {
+                for (r, col) in row.iter_mut().zip(group.iter()) {
                     *r = col[p];
                 }
             }
@@ -807,31 +804,11 @@ impl Lu {
                     }
                 }
             }
-            for (j, col) in cols.iter_mut().enumerate() {
+            for (j, col) in group.iter_mut().enumerate() {
                 for (c, row) in col.iter_mut().zip(&rows) {
                     *c = row[j];
                 }
             }
-        }
-        for xj in groups.into_remainder().as_chunks_mut::<N>().0 {
-            let mut y = [0.0f64; N];
-            for (yi, &p) in y.iter_mut().zip(perm) {
-                *yi = xj[p];
-            }
-            for k in 0..N {
-                let v = y[k];
-                for i in k + 1..N {
-                    y[i] -= lu[k][i] * v;
-                }
-            }
-            for k in (0..N).rev() {
-                y[k] /= lu[k][k];
-                let v = y[k];
-                for i in 0..k {
-                    y[i] -= lu[k][i] * v;
-                }
-            }
-            *xj = y;
         }
     }
 
@@ -1169,8 +1146,8 @@ mod tests {
         l1.solve_raw(n, &mut x1, &mut vec![0.0; n]);
         l2.solve_fixed::<7>(&mut x2);
         assert!(x1.iter().zip(&x2).all(|(x, y)| x.to_bits() == y.to_bits()));
-        // two groups of 7 right-hand sides (solved by rows) and 3 more (by
-        // columns), entries over eight decades
+        // two full groups of 7 right-hand sides and one of 3, entries over
+        // eight decades
         let wide: Vec<f64> = (0..n * (2 * n + 3))
             .map(|e| ((e * 29 % 31) as f64 - 15.0) * 10f64.powi((e % 9) as i32 - 4))
             .collect();
