@@ -519,6 +519,29 @@ impl Size for Dyn {
     }
 }
 
+/// Runs `$body` once for each `$k` in `0..$n` (ascending, or descending
+/// with `rev`), `$k` a `const` in each copy, for `$n <= 16` (every
+/// [`Fixed`] size). Loops whose bounds depend on `$k` then have constant trip
+/// counts and unroll; the operations and their order are those of the plain
+/// `for` loop.
+macro_rules! for_const {
+    ($k:ident in 0..$n:expr => $body:block) => {
+        for_const!(@go $k, $n, $body; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
+    };
+    ($k:ident in rev 0..$n:expr => $body:block) => {
+        for_const!(@go $k, $n, $body; 15 14 13 12 11 10 9 8 7 6 5 4 3 2 1 0)
+    };
+    (@go $k:ident, $n:expr, $body:block; $($v:literal)*) => {{
+        // a range such as `0..K` is empty for `K = 0`, as in the loop
+        // this replaces
+        $(#[allow(clippy::reversed_empty_ranges)]
+        {
+            const $k: usize = $v;
+            if $k < $n $body
+        })*
+    }};
+}
+
 /// Calls `f(size, args...)` with a [`Fixed`] size for `n <= 16`, else [`Dyn`].
 macro_rules! by_size {
     ($n:expr, $f:ident($($arg:expr),* $(,)?)) => {{
@@ -677,10 +700,11 @@ impl Lu {
     /// elimination on arrays, unrolled by the compiler; same bits).
     // Index loops from `k + 1`: on the fixed arrays they compile to fewer
     // instructions than `skip(k + 1)` iterators (callgrind on a 21 x 21
-    // schedule: 14.7 M against 18.1 M for the factorizations).
+    // schedule: 14.7 M against 18.1 M for the factorizations), and the
+    // elimination steps unrolled by `for_const!` take 7.5 M against 17.8 M.
     #[allow(clippy::needless_range_loop)]
     pub fn refactor_fixed<const N: usize>(&mut self, a: &[f64]) -> Result<(), Singular> {
-        if self.n != N || self.perm.len() != N {
+        if self.n != N || self.perm.len() != N || N > 16 {
             return self.refactor_raw(a);
         }
         let Some(src) = sq::square::<N>(a) else {
@@ -694,12 +718,14 @@ impl Lu {
             *p = i;
         }
         let (mut pmin, mut pmax) = (f64::INFINITY, 0.0f64);
-        for k in 0..N {
-            let mut p = k;
-            let mut best = lu[k][k].abs();
-            for i in k + 1..N {
-                if lu[k][i].abs() > best {
-                    best = lu[k][i].abs();
+        // `k` a constant in each unrolled step: the loops below it have
+        // constant bounds
+        for_const!(K in 0..N => {
+            let mut p = K;
+            let mut best = lu[K][K].abs();
+            for i in K + 1..N {
+                if lu[K][i].abs() > best {
+                    best = lu[K][i].abs();
                     p = i;
                 }
             }
@@ -708,27 +734,27 @@ impl Lu {
             if best == 0.0 || !best.is_finite() {
                 return Err(Singular { pivot_ratio: 0.0 });
             }
-            if p != k {
-                perm.swap(p, k);
+            if p != K {
+                perm.swap(p, K);
                 for col in lu.iter_mut() {
-                    col.swap(k, p);
+                    col.swap(K, p);
                 }
             }
-            let pivot = lu[k][k];
-            for i in k + 1..N {
-                lu[k][i] /= pivot;
+            let pivot = lu[K][K];
+            for i in K + 1..N {
+                lu[K][i] /= pivot;
             }
-            let lk = lu[k];
-            for col in lu.iter_mut().skip(k + 1) {
-                let ukj = col[k];
+            let lk = lu[K];
+            for col in lu.iter_mut().skip(K + 1) {
+                let ukj = col[K];
                 if ukj == 0.0 {
                     continue;
                 }
-                for i in k + 1..N {
+                for i in K + 1..N {
                     col[i] -= lk[i] * ukj;
                 }
             }
-        }
+        });
         for (dst, col) in self.lu.chunks_exact_mut(N).zip(&lu) {
             dst.copy_from_slice(col);
         }
@@ -770,6 +796,11 @@ impl Lu {
         if self.n != N || N == 0 {
             return;
         }
+        if N > 16 {
+            // beyond the unrolled sizes (not reached through `by_size!`)
+            let mut scratch = vec![0.0; N];
+            return self.solve_raw(N, x, &mut scratch);
+        }
         // `N` right-hand sides at a time, held by rows (`rows[i][j]` is entry
         // `perm[i]` of column `j`): every update below is then one operation
         // on a row of `N` columns, which the compiler vectorizes, and each
@@ -782,28 +813,28 @@ impl Lu {
                     *r = col[p];
                 }
             }
-            for k in 0..N {
-                let rk = rows[k];
-                for i in k + 1..N {
-                    let l = lu[k][i];
+            for_const!(K in 0..N => {
+                let rk = rows[K];
+                for i in K + 1..N {
+                    let l = lu[K][i];
                     for (r, v) in rows[i].iter_mut().zip(&rk) {
                         *r -= l * v;
                     }
                 }
-            }
-            for k in (0..N).rev() {
-                let d = lu[k][k];
-                for r in &mut rows[k] {
+            });
+            for_const!(K in rev 0..N => {
+                let d = lu[K][K];
+                for r in &mut rows[K] {
                     *r /= d;
                 }
-                let rk = rows[k];
-                for i in 0..k {
-                    let u = lu[k][i];
+                let rk = rows[K];
+                for i in 0..K {
+                    let u = lu[K][i];
                     for (r, v) in rows[i].iter_mut().zip(&rk) {
                         *r -= u * v;
                     }
                 }
-            }
+            });
             for (j, col) in group.iter_mut().enumerate() {
                 for (c, row) in col.iter_mut().zip(&rows) {
                     *c = row[j];
@@ -1117,6 +1148,53 @@ mod tests {
             ),
             Mat::<f64>::zeros(3, 2)
         );
+    }
+
+    /// The unrolled LU and substitution of size `N` against the loops of
+    /// `refactor_raw` / `solve_raw`, on a matrix whose largest entry in each
+    /// column sits off the diagonal, so that every step pivots.
+    fn unrolled_lu_matches<S: Size>(size: S) {
+        let n = size.get();
+        let a: Vec<f64> = (0..n * n)
+            .map(|e| {
+                let (i, j) = (e % n, e / n);
+                let v = ((e * 37 % 23) as f64 - 11.0) / 7.0;
+                if i == (j + 1) % n {
+                    v + 9.0 * (1.0 + j as f64)
+                } else {
+                    v
+                }
+            })
+            .collect();
+        let mut raw = Lu::identity(n);
+        let mut fixed = Lu::identity(n);
+        raw.refactor_raw(&a).unwrap();
+        size.factor(&mut fixed, &a).unwrap();
+        let same = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits());
+        assert!(same(&raw.lu, &fixed.lu), "LU of size {n}");
+        assert_eq!(raw.perm, fixed.perm, "pivots of size {n}");
+        assert_eq!(raw.pivot_ratio.to_bits(), fixed.pivot_ratio.to_bits());
+        if n > 1 {
+            assert_ne!(raw.perm[0], 0, "size {n} pivots");
+        }
+        let rhs: Vec<f64> = (0..n * (2 * n + 3))
+            .map(|e| ((e * 29 % 31) as f64 - 15.0) * 10f64.powi((e % 9) as i32 - 4))
+            .collect();
+        let (mut x1, mut x2) = (rhs.clone(), rhs.clone());
+        raw.solve_raw(n, &mut x1, &mut vec![0.0; n]);
+        size.solve(&fixed, &mut x2, &mut vec![0.0; n]);
+        assert!(same(&x1, &x2), "solve of size {n}");
+        // a zero column is singular in both
+        let mut z = a.clone();
+        z[..n].iter_mut().for_each(|v| *v = 0.0);
+        assert_eq!(raw.refactor_raw(&z), size.factor(&mut fixed, &z));
+    }
+
+    #[test]
+    fn unrolled_lu_of_every_fixed_size_equals_the_loops_bit_for_bit() {
+        for n in 1..=16 {
+            by_size!(n, unrolled_lu_matches());
+        }
     }
 
     #[test]
