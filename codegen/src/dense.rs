@@ -1150,6 +1150,19 @@ mod tests {
         );
     }
 
+    /// Equal bit for bit, entry by entry.
+    fn bits_equal(x: &[f64], y: &[f64]) -> bool {
+        x.len() == y.len() && x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits())
+    }
+
+    /// `2n + 3` right-hand sides of length `n` (two full groups of `n` for
+    /// `Lu::solve_fixed` and one of 3), entries over eight decades.
+    fn spread_rhs(n: usize) -> Vec<f64> {
+        (0..n * (2 * n + 3))
+            .map(|e| ((e * 29 % 31) as f64 - 15.0) * 10f64.powi((e % 9) as i32 - 4))
+            .collect()
+    }
+
     /// The unrolled LU and substitution of size `N` against the loops of
     /// `refactor_raw` / `solve_raw`, on a matrix whose largest entry in each
     /// column sits off the diagonal, so that every step pivots.
@@ -1170,16 +1183,14 @@ mod tests {
         let mut fixed = Lu::identity(n);
         raw.refactor_raw(&a).unwrap();
         size.factor(&mut fixed, &a).unwrap();
-        let same = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits());
+        let same = bits_equal;
         assert!(same(&raw.lu, &fixed.lu), "LU of size {n}");
         assert_eq!(raw.perm, fixed.perm, "pivots of size {n}");
         assert_eq!(raw.pivot_ratio.to_bits(), fixed.pivot_ratio.to_bits());
         if n > 1 {
             assert_ne!(raw.perm[0], 0, "size {n} pivots");
         }
-        let rhs: Vec<f64> = (0..n * (2 * n + 3))
-            .map(|e| ((e * 29 % 31) as f64 - 15.0) * 10f64.powi((e % 9) as i32 - 4))
-            .collect();
+        let rhs = spread_rhs(n);
         let (mut x1, mut x2) = (rhs.clone(), rhs.clone());
         raw.solve_raw(n, &mut x1, &mut vec![0.0; n]);
         size.solve(&fixed, &mut x2, &mut vec![0.0; n]);
@@ -1209,32 +1220,24 @@ mod tests {
         let (mut c1, mut c2) = (vec![0.0; n * n], vec![0.0; n * n]);
         sq::mul(n, &a, &b, &mut c1);
         sq::mul_fixed::<7>(&a, &b, &mut c2);
-        assert!(c1.iter().zip(&c2).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(bits_equal(&c1, &c2));
         let mut l1 = Lu::new(Mat::<f64>::identity(n, n).as_ref()).unwrap();
         let mut l2 = l1.clone();
         l1.refactor_raw(&a).unwrap();
         l2.refactor_fixed::<7>(&a).unwrap();
-        assert!(l1
-            .lu
-            .iter()
-            .zip(&l2.lu)
-            .all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(bits_equal(&l1.lu, &l2.lu));
         assert_eq!(l1.perm, l2.perm);
         let (mut x1, mut x2) = (b.clone(), b.clone());
         l1.solve_raw(n, &mut x1, &mut vec![0.0; n]);
         l2.solve_fixed::<7>(&mut x2);
-        assert!(x1.iter().zip(&x2).all(|(x, y)| x.to_bits() == y.to_bits()));
-        // two full groups of 7 right-hand sides and one of 3, entries over
-        // eight decades
-        let wide: Vec<f64> = (0..n * (2 * n + 3))
-            .map(|e| ((e * 29 % 31) as f64 - 15.0) * 10f64.powi((e % 9) as i32 - 4))
-            .collect();
+        assert!(bits_equal(&x1, &x2));
+        let wide = spread_rhs(n);
         let (mut x1, mut x2) = (wide.clone(), wide.clone());
         l1.solve_raw(n, &mut x1, &mut vec![0.0; n]);
         l2.solve_fixed::<7>(&mut x2);
-        assert!(x1.iter().zip(&x2).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(bits_equal(&x1, &x2));
         assert_ne!(x1, wide);
-        let same = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits());
+        let same = bits_equal;
         let (mut t1, mut t2) = (vec![0.0; n * n], vec![0.0; n * n]);
         sq::transpose(n, &a, &mut t1);
         sq::transpose_fixed::<7>(&a, &mut t2);
