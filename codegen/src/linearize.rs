@@ -171,9 +171,12 @@ fn expm_blocks(m: &[f64], n: usize, parts: &[Vec<usize>]) -> Result<Vec<f64>, Di
         .fold(0.0, f64::max);
     let mut out = dense::pool::take(n * n);
     for b in parts {
-        let raw = blocks::gather(MatRef::from_column_major_slice(m, n, n), b);
-        let r = dense::by_size!(b.len(), expm_sized(&raw, norm))?;
         let k = b.len();
+        let mut raw = dense::pool::take(k * k);
+        blocks::gather(m, n, b, &mut raw);
+        let r = dense::by_size!(k, expm_sized(&raw, norm));
+        dense::pool::give(raw);
+        let r = r?;
         for (jj, &j) in b.iter().enumerate() {
             for (ii, &i) in b.iter().enumerate() {
                 out[j * n + i] = r[jj * k + ii];

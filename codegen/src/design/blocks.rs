@@ -68,17 +68,77 @@ pub fn components(n: usize, coupled: impl Fn(usize, usize) -> bool) -> Vec<Vec<u
 
 /// The blocks of a square matrix: components of `a[i][j] != 0 || a[j][i] != 0`.
 pub fn of_matrix(a: MatRef<'_, f64>) -> Vec<Vec<usize>> {
-    components(a.nrows(), |i, j| a[(i, j)] != 0.0 || a[(j, i)] != 0.0)
+    of_matrices(&[a])
 }
 
-/// The principal submatrix `a[idx, idx]`, column-major.
-pub fn gather(a: MatRef<'_, f64>, idx: &[usize]) -> Vec<f64> {
-    // allocated once at its length (a collected `flat_map` grows step by step)
-    let mut out = Vec::with_capacity(idx.len() * idx.len());
-    for &j in idx {
-        out.extend(idx.iter().map(|&i| a[(i, j)]));
+/// The blocks of square matrices of one size taken together: components of
+/// `m[i][j] != 0 || m[j][i] != 0` for any of them.
+///
+/// Up to 64 indices the graph is held as one bit mask of neighbours per
+/// index, read in one pass over the entries, and each component grows by
+/// whole masks (RoboFly's 14 x 14 discretization block: a tenth of the
+/// instructions of the union-find in [`components`], which takes the larger
+/// sizes). Both give the same lists in the same order.
+pub fn of_matrices(ms: &[MatRef<'_, f64>]) -> Vec<Vec<usize>> {
+    let n = ms.first().map_or(0, |m| m.nrows());
+    if n > 64 || ms.iter().any(|m| m.nrows() != n || m.ncols() != n) {
+        return components(n, |i, j| {
+            ms.iter().any(|m| m[(i, j)] != 0.0 || m[(j, i)] != 0.0)
+        });
+    }
+    let mut adj = [0u64; 64];
+    for m in ms {
+        for j in 0..n {
+            for (i, v) in m.col(j).iter().enumerate() {
+                if *v != 0.0 {
+                    adj[i] |= 1 << j;
+                    adj[j] |= 1 << i;
+                }
+            }
+        }
+    }
+    mask_components(&adj[..n])
+}
+
+/// The connected components of the graph whose index `i` has the neighbours
+/// `adj[i]` (bit `j` set: an edge `i - j`; `adj.len() <= 64`), in the order
+/// of [`components`].
+fn mask_components(adj: &[u64]) -> Vec<Vec<usize>> {
+    let mut out = Vec::new();
+    let mut seen = 0u64;
+    for start in 0..adj.len() {
+        if seen & (1 << start) != 0 {
+            continue;
+        }
+        let mut comp = 1u64 << start;
+        let mut todo = comp;
+        while todo != 0 {
+            let i = todo.trailing_zeros() as usize;
+            todo &= todo - 1;
+            let new = adj[i] & !comp;
+            comp |= new;
+            todo |= new;
+        }
+        seen |= comp;
+        let mut list = Vec::with_capacity(comp.count_ones() as usize);
+        while comp != 0 {
+            list.push(comp.trailing_zeros() as usize);
+            comp &= comp - 1;
+        }
+        out.push(list);
     }
     out
+}
+
+/// The principal submatrix `a[idx, idx]` of the column-major `n x n` buffer
+/// `a`, written column-major into `out` (`idx.len()^2` entries).
+pub fn gather(a: &[f64], n: usize, idx: &[usize], out: &mut [f64]) {
+    for (&j, col) in idx.iter().zip(out.chunks_exact_mut(idx.len().max(1))) {
+        let src = &a[j * n..(j + 1) * n];
+        for (o, &i) in col.iter_mut().zip(idx) {
+            *o = src[i];
+        }
+    }
 }
 
 /// The principal submatrix `a[idx, idx]` as a matrix.
@@ -111,6 +171,42 @@ mod tests {
     }
 
     #[test]
+    fn the_bit_masks_find_the_components_of_the_union_find() {
+        // patterns at sizes 1..=64 (the masks) and 65 (the union-find), each
+        // entry nonzero with a probability that ranges from sparse to dense;
+        // the reference is `components`, the general algorithm
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for n in (1..=65).chain([64, 64, 63, 17, 10, 3]) {
+            for density in [0u64, 1, 3, 8, 20, 64] {
+                let mats: Vec<Mat<f64>> = (0..2)
+                    .map(|_| {
+                        Mat::from_fn(n, n, |_, _| {
+                            if next() % 1000 < density * 1000 / (8 * n as u64).max(1) {
+                                -0.5
+                            } else {
+                                0.0
+                            }
+                        })
+                    })
+                    .collect();
+                let refs: Vec<MatRef<'_, f64>> = mats.iter().map(|m| m.as_ref()).collect();
+                let nz = |m: &Mat<f64>, i: usize, j: usize| m[(i, j)] != 0.0 || m[(j, i)] != 0.0;
+                let want = components(n, |i, j| mats.iter().any(|m| nz(m, i, j)));
+                assert_eq!(of_matrices(&refs), want, "n = {n}, density {density}");
+                let want_one = components(n, |i, j| nz(&mats[0], i, j));
+                assert_eq!(of_matrix(refs[0]), want_one, "n = {n}, density {density}");
+            }
+        }
+        assert_eq!(of_matrices(&[]), Vec::<Vec<usize>>::new());
+    }
+
+    #[test]
     fn gather_and_scatter_round_trip() {
         let a = Mat::from_fn(4, 4, |i, j| {
             if (i + j) % 2 == 0 {
@@ -123,7 +219,10 @@ mod tests {
         assert_eq!(blocks, vec![vec![0, 2], vec![1, 3]]);
         let mut back = Mat::<f64>::zeros(4, 4);
         for b in &blocks {
-            scatter(&mut back, b, &gather(a.as_ref(), b));
+            let mut g = vec![0.0; b.len() * b.len()];
+            let flat: Vec<f64> = (0..16).map(|e| a[(e % 4, e / 4)]).collect();
+            gather(&flat, 4, b, &mut g);
+            scatter(&mut back, b, &g);
             assert_eq!(sub(a.as_ref(), b)[(1, 0)], a[(b[1], b[0])]);
         }
         assert_eq!(back, a);

@@ -26,9 +26,7 @@ pub(super) fn doubling(
     h: MatRef<'_, f64>,
     max_steps: usize,
 ) -> Result<(Mat<f64>, usize), RiccatiError> {
-    let n = a.nrows();
-    let nz = |m: MatRef<'_, f64>, i: usize, j: usize| m[(i, j)] != 0.0 || m[(j, i)] != 0.0;
-    let blocks = super::blocks::components(n, |i, j| nz(a, i, j) || nz(g, i, j) || nz(h, i, j));
+    let blocks = super::blocks::of_matrices(&[a, g, h]);
     doubling_blocks(a, g, h, &blocks, max_steps)
 }
 

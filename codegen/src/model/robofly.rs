@@ -27,7 +27,7 @@
 //! acting `r_w` above the centre of mass, torque `r_w e_z x f_d`.
 
 use super::{Dynamics, Real};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 /// Stroke-averaged wing drag.
@@ -176,7 +176,7 @@ impl Dynamics for Robofly {
 
         let (sphi, cphi) = (phi.sin(), phi.cos());
         let (sth, cth) = (theta.sin(), theta.cos());
-        let (zero, one) = (c::<T>(0.0), c::<T>(1.0));
+        let zero = c::<T>(0.0);
 
         // Forces per unit mass in the body frame.
         let gravity = Vector3::new(sth, -cth * sphi, -cth * cphi) * c::<T>(p.g);
@@ -206,14 +206,25 @@ impl Dynamics for Robofly {
         let thetadot = qr * cphi - rr * sphi;
         let psidot = (qr * sphi + rr * cphi) / cth;
 
-        // Yaw-aligned position error: d' = Ry(theta) Rx(phi) V_b - psi' e_z x d.
-        let rx = Matrix3::new(one, zero, zero, zero, cphi, -sphi, zero, sphi, cphi);
-        let ry = Matrix3::new(cth, zero, sth, zero, one, zero, -sth, zero, cth);
-        let ez = Vector3::new(zero, zero, one);
-        let ddot = ry * rx * vb - ez.cross(&d) * psidot;
+        // Yaw-aligned position error: d' = Ry(theta) Rx(phi) V_b - psi' e_z x d,
+        // with e_z x d = (-d_y, d_x, 0). `M = Ry Rx` has the entries
+        //   [ cth   sth sphi   sth cphi ]
+        //   [ 0     cphi      -sphi     ]
+        //   [ -sth  cth sphi   cth cphi ]
+        // and `M V_b` is summed over the columns in order, as a matrix
+        // product does; the terms left out are exact zeros, so this is the
+        // value of the matrix expression (the dropped products by 0 and 1
+        // could only change the sign of an exact zero) at a tenth of its
+        // operations.
+        let (vx, vy, vz) = (vb.x, vb.y, vb.z);
+        let ddot = [
+            cth * vx + sth * sphi * vy + sth * cphi * vz + d.y * psidot,
+            cphi * vy - sphi * vz - d.x * psidot,
+            -sth * vx + cth * sphi * vy + cth * cphi * vz,
+        ];
 
         let out = [
-            ddot.x, ddot.y, ddot.z, vdot.x, vdot.y, vdot.z, phidot, thetadot, pdot, qdot,
+            ddot[0], ddot[1], ddot[2], vdot.x, vdot.y, vdot.z, phidot, thetadot, pdot, qdot,
         ];
         xdot.copy_from_slice(&out);
     }
