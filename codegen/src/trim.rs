@@ -12,7 +12,9 @@
 //! theta` that no input can cancel, and the caller should see it.
 
 use crate::dense::{self, Lu};
-use crate::model::{extended_derivative, extended_jacobian_columns_into, Dynamics};
+use crate::model::{
+    extended_derivative, extended_derivative_into, extended_jacobian_columns_into, Dynamics,
+};
 use std::collections::BTreeMap;
 
 /// What to trim: fixed values, free variables and the derivatives that must
@@ -222,6 +224,12 @@ pub fn trim<M: Dynamics + ?Sized>(
         let f = extended_derivative(model, x, u);
         (targets.iter().map(|&i| f[i]).collect(), f)
     };
+    // the same into reused buffers, for the damped trials
+    let residual_into = |x: &[f64], u: &[f64], r: &mut Vec<f64>, f: &mut Vec<f64>| {
+        extended_derivative_into(model, x, u, f);
+        r.clear();
+        r.extend(targets.iter().map(|&i| f[i]));
+    };
     let sq = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
     let inf = |r: &[f64]| r.iter().fold(0.0f64, |a, v| a.max(v.abs()));
 
@@ -253,6 +261,9 @@ pub fn trim<M: Dynamics + ?Sized>(
     let mut polish = 0;
     // one factorization's buffers for every damped trial
     let mut lu = Lu::identity(nf);
+    // a trial point and its residuals; swapped with the current ones when
+    // the trial is taken
+    let (mut xt, mut ut, mut rt, mut ft) = (x.clone(), u.clone(), r.clone(), f.clone());
     loop {
         if inf(&r) <= spec.tolerance {
             if polish == 1 || inf(&r) == 0.0 {
@@ -299,9 +310,13 @@ pub fn trim<M: Dynamics + ?Sized>(
         // all: do not spend damping trials on noise
         let trials = if polish > 0 { 1 } else { 30 };
         for _ in 0..trials {
-            for (e, v) in lhs.iter_mut().enumerate() {
-                let (i, k) = (e % nf, e / nf);
-                *v = jtj[e] + if i == k { lambda * diag[i] } else { 0.0 };
+            // J'J + lambda diag(J'J): `+ 0.0` off the diagonal as well (it
+            // turns a -0 into +0), without a branch per entry
+            for (v, j) in lhs.iter_mut().zip(jtj.iter()) {
+                *v = j + 0.0;
+            }
+            for (i, d) in diag.iter().enumerate() {
+                lhs[i * nf + i] = jtj[i * nf + i] + lambda * d;
             }
             if lu.refactor_raw(lhs).is_err() {
                 lambda *= 10.0;
@@ -309,16 +324,20 @@ pub fn trim<M: Dynamics + ?Sized>(
             }
             step.copy_from_slice(jtr);
             lu.solve_raw(nf, step, scratch);
-            let (mut xt, mut ut) = (x.clone(), u.clone());
+            xt.copy_from_slice(&x);
+            ut.copy_from_slice(&u);
             for (k, var) in free.iter().enumerate() {
                 match *var {
                     Var::State(i) => xt[i] -= step[k],
                     Var::Input(i) => ut[i] -= step[k],
                 }
             }
-            let (rt, ft) = residual(&xt, &ut);
+            residual_into(&xt, &ut, &mut rt, &mut ft);
             if ft.iter().all(|v| v.is_finite()) && sq(&rt) < sq(&r) {
-                (x, u, r, f) = (xt, ut, rt, ft);
+                std::mem::swap(&mut x, &mut xt);
+                std::mem::swap(&mut u, &mut ut);
+                std::mem::swap(&mut r, &mut rt);
+                std::mem::swap(&mut f, &mut ft);
                 lambda = (lambda / 3.0).max(1e-12);
                 improved = true;
                 break;

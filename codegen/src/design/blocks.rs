@@ -86,16 +86,31 @@ pub fn of_matrices(ms: &[MatRef<'_, f64>]) -> Vec<Vec<usize>> {
             ms.iter().any(|m| m[(i, j)] != 0.0 || m[(j, i)] != 0.0)
         });
     }
-    let mut adj = [0u64; 64];
+    // rows and columns of the pattern, without a branch per entry (whether
+    // an entry is zero is data the branch predictor cannot learn)
+    let (mut rows, mut cols) = ([0u64; 64], [0u64; 64]);
     for m in ms {
         for j in 0..n {
-            for (i, v) in m.col(j).iter().enumerate() {
-                if *v != 0.0 {
-                    adj[i] |= 1 << j;
-                    adj[j] |= 1 << i;
-                }
+            let mut col = 0u64;
+            let mut put = |i: usize, v: f64| {
+                let bit = u64::from(v != 0.0);
+                col |= bit << i;
+                rows[i] |= bit << j;
+            };
+            match m.col(j).try_as_col_major() {
+                Some(c) => c
+                    .as_slice()
+                    .iter()
+                    .enumerate()
+                    .for_each(|(i, &v)| put(i, v)),
+                None => (0..n).for_each(|i| put(i, m[(i, j)])),
             }
+            cols[j] |= col;
         }
+    }
+    let mut adj = [0u64; 64];
+    for (a, (r, c)) in adj.iter_mut().zip(rows.iter().zip(&cols)).take(n) {
+        *a = r | c;
     }
     mask_components(&adj[..n])
 }
@@ -201,6 +216,13 @@ mod tests {
                 assert_eq!(of_matrices(&refs), want, "n = {n}, density {density}");
                 let want_one = components(n, |i, j| nz(&mats[0], i, j));
                 assert_eq!(of_matrix(refs[0]), want_one, "n = {n}, density {density}");
+                // a strided view (the pattern of the transpose has the same
+                // components)
+                assert_eq!(
+                    of_matrix(refs[0].transpose()),
+                    want_one,
+                    "n = {n}, transposed"
+                );
             }
         }
         assert_eq!(of_matrices(&[]), Vec::<Vec<usize>>::new());

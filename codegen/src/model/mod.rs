@@ -77,12 +77,25 @@ pub fn jacobians_into<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64], out
 
 /// `f(x, u)` followed by the model's outputs (see [`Dynamics::output_names`]).
 pub fn extended_derivative<M: Dynamics + ?Sized>(model: &M, x: &[f64], u: &[f64]) -> Vec<f64> {
+    let mut f = Vec::new();
+    extended_derivative_into(model, x, u, &mut f);
+    f
+}
+
+/// [`extended_derivative`] into `f` (resized to `nx` + outputs): the same
+/// bits, without an allocation once `f` has the length.
+pub fn extended_derivative_into<M: Dynamics + ?Sized>(
+    model: &M,
+    x: &[f64],
+    u: &[f64],
+    f: &mut Vec<f64>,
+) {
     let n = model.nx();
-    let mut f = vec![0.0; n + model.output_names().len()];
+    f.clear();
+    f.resize(n + model.output_names().len(), 0.0);
     let (fx, fo) = f.split_at_mut(n);
     model.eval(x, u, fx);
     model.eval_outputs(x, u, fx, fo);
-    f
 }
 
 /// Selected columns of the Jacobian of [`extended_derivative`] (the state
@@ -137,9 +150,24 @@ fn columns<M: Dynamics + ?Sized, const L: usize>(
     } else {
         0
     };
-    let mut xd: Vec<DualN<L>> = x.iter().map(|&v| DualN::cst(v)).collect();
-    let mut ud: Vec<DualN<L>> = u.iter().map(|&v| DualN::cst(v)).collect();
-    let mut out = vec![DualN::<L>::cst(0.0); n + no];
+    // the dual states, inputs and derivatives in one buffer, on the stack
+    // at the sizes of the built-in models (this runs at every trim iteration
+    // and grid node)
+    const STACK: usize = 32;
+    let len = x.len() + u.len() + n + no;
+    let mut stack = [DualN::<L>::cst(0.0); STACK];
+    let mut heap = Vec::new();
+    let buf: &mut [DualN<L>] = if len <= STACK {
+        &mut stack[..len]
+    } else {
+        heap.resize(len, DualN::<L>::cst(0.0));
+        &mut heap
+    };
+    let (xd, rest) = buf.split_at_mut(x.len());
+    let (ud, out) = rest.split_at_mut(u.len());
+    for (d, &v) in xd.iter_mut().zip(x).chain(ud.iter_mut().zip(u)) {
+        *d = DualN::cst(v);
+    }
     // the direction of lane `lane` along variable `v`: 1 to seed, 0 to clear
     fn seed<const L: usize>(
         xd: &mut [DualN<L>],
@@ -154,18 +182,18 @@ fn columns<M: Dynamics + ?Sized, const L: usize>(
     }
     for (chunk_no, chunk) in vars.chunks(L).enumerate() {
         for (lane, &v) in chunk.iter().enumerate() {
-            seed(&mut xd, &mut ud, v, lane, 1.0);
+            seed(xd, ud, v, lane, 1.0);
         }
         let (fx, fo) = out.split_at_mut(n);
-        model.eval(&xd, &ud, fx);
+        model.eval(xd, ud, fx);
         if outputs {
-            model.eval_outputs(&xd, &ud, fx, fo);
+            model.eval_outputs(xd, ud, fx, fo);
         }
         for (lane, &v) in chunk.iter().enumerate() {
             for (i, o) in out.iter().enumerate() {
                 put(chunk_no * L + lane, i, o.eps[lane]);
             }
-            seed(&mut xd, &mut ud, v, lane, 0.0);
+            seed(xd, ud, v, lane, 0.0);
         }
     }
 }
