@@ -66,7 +66,9 @@ pub fn components(n: usize, coupled: impl Fn(usize, usize) -> bool) -> Vec<Vec<u
     out
 }
 
-/// The blocks of a square matrix: components of `a[i][j] != 0 || a[j][i] != 0`.
+/// The blocks of a square matrix: components of `a[i][j] != 0 || a[j][i] != 0`
+/// (a matrix that is not square is read as the square one of its larger
+/// dimension, zero outside its entries; see [`of_matrices`]).
 pub fn of_matrix(a: MatRef<'_, f64>) -> Vec<Vec<usize>> {
     of_matrices(&[a])
 }
@@ -79,11 +81,23 @@ pub fn of_matrix(a: MatRef<'_, f64>) -> Vec<Vec<usize>> {
 /// whole masks (RoboFly's 14 x 14 discretization block: a tenth of the
 /// instructions of the union-find in [`components`], which takes the larger
 /// sizes). Both give the same lists in the same order.
+///
+/// Matrices of other shapes do not make it panic: the pattern then has the
+/// largest dimension of them all, and an entry outside a matrix counts as
+/// zero.
 pub fn of_matrices(ms: &[MatRef<'_, f64>]) -> Vec<Vec<usize>> {
     let n = ms.first().map_or(0, |m| m.nrows());
     if n > 64 || ms.iter().any(|m| m.nrows() != n || m.ncols() != n) {
+        let n = ms
+            .iter()
+            .map(|m| m.nrows().max(m.ncols()))
+            .max()
+            .unwrap_or(0);
+        let nonzero = |m: &MatRef<'_, f64>, i: usize, j: usize| {
+            i < m.nrows() && j < m.ncols() && m[(i, j)] != 0.0
+        };
         return components(n, |i, j| {
-            ms.iter().any(|m| m[(i, j)] != 0.0 || m[(j, i)] != 0.0)
+            ms.iter().any(|m| nonzero(m, i, j) || nonzero(m, j, i))
         });
     }
     // rows and columns of the pattern, without a branch per entry (whether
@@ -226,6 +240,26 @@ mod tests {
             }
         }
         assert_eq!(of_matrices(&[]), Vec::<Vec<usize>>::new());
+    }
+
+    #[test]
+    fn other_shapes_are_read_as_zero_outside_their_entries() {
+        // a 3 x 2 with the entry (2, 1), and a 2 x 2 coupling 0 and 1: the
+        // pattern is 3 x 3 and connects all three indices
+        let tall = Mat::from_fn(3, 2, |i, j| if (i, j) == (2, 1) { 1.0 } else { 0.0 });
+        let small = Mat::from_fn(2, 2, |i, j| if i != j { 1.0 } else { 0.0 });
+        assert_eq!(
+            of_matrices(&[small.as_ref(), tall.as_ref()]),
+            vec![vec![0, 1, 2]]
+        );
+        // alone, the 3 x 2 couples 1 and 2 and leaves 0 by itself
+        assert_eq!(of_matrix(tall.as_ref()), vec![vec![0], vec![1, 2]]);
+        assert_eq!(
+            of_matrix(tall.as_ref().transpose()),
+            vec![vec![0], vec![1, 2]]
+        );
+        let empty = Mat::<f64>::zeros(0, 4);
+        assert_eq!(of_matrix(empty.as_ref()).len(), 4);
     }
 
     #[test]

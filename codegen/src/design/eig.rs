@@ -119,7 +119,14 @@ fn hessenberg(n: usize, a: &mut [f64]) {
     if n < 3 {
         return;
     }
-    let mut v = vec![0.0; n];
+    // the reflector, on the stack at the sizes that have their own instance
+    let (mut stack, mut heap) = ([0.0; 16], Vec::new());
+    let v: &mut [f64] = if n <= stack.len() {
+        &mut stack[..n]
+    } else {
+        heap.resize(n, 0.0);
+        &mut heap
+    };
     for k in 0..n - 2 {
         // reflect x = a[k+1.., k] onto alpha e_1
         let m = n - k - 1;
@@ -437,9 +444,11 @@ mod tests {
     #[test]
     fn similar_matrices_from_known_spectra() {
         // V diag(blocks) V^-1 with a known spectrum, V well conditioned
-        // (identity plus a small random part), sizes 2 to 10
+        // (identity plus a small random part), sizes 2 to 10, and 17 and 24
+        // (the general instance, past the sized ones, with its scratch on the
+        // heap)
         let mut rnd = uniform(7);
-        for n in 2..=10 {
+        for n in (2..=10).chain([17, 24]) {
             let mut want = Vec::new();
             let mut d = Mat::<f64>::zeros(n, n);
             let mut i = 0;
@@ -465,7 +474,7 @@ mod tests {
             let a = &v * &d * &vinv;
             let got = sorted(eigenvalues(a.as_ref()).unwrap());
             let err = distance(&got, &sorted(want));
-            // observed: at most 1.8e-15 over these sizes
+            // observed: at most 1.8e-15 up to 10, 3.3e-15 at 17
             assert!(err <= 1e-13, "n = {n}: error {err:.3e}");
         }
     }
