@@ -30,8 +30,8 @@ pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
     if a.ncols() != n {
         return None;
     }
-    // row-major working copy
-    let mut h = crate::dense::pool::take(n * n);
+    // row-major working copy, then the reflector's scratch column
+    let mut h = crate::dense::pool::take(n * n + n);
     for i in 0..n {
         for j in 0..n {
             let v = a[(i, j)];
@@ -52,8 +52,9 @@ pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
 /// checks; the operations and their order do not depend on the instance.
 fn sized<S: crate::dense::Size>(size: S, h: &mut [f64]) -> Option<Vec<(f64, f64)>> {
     let n = size.get();
+    let (h, v) = h.split_at_mut(n * n);
     balance(n, h);
-    hessenberg(n, h);
+    hessenberg(n, h, v);
     hqr(n, h)
 }
 
@@ -113,20 +114,13 @@ fn balance(n: usize, a: &mut [f64]) {
     }
 }
 
-/// Householder reduction to upper Hessenberg form, in place (row-major).
+/// Householder reduction to upper Hessenberg form, in place (row-major);
+/// `v`: scratch of at least `n` entries.
 #[inline(always)]
-fn hessenberg(n: usize, a: &mut [f64]) {
+fn hessenberg(n: usize, a: &mut [f64], v: &mut [f64]) {
     if n < 3 {
         return;
     }
-    // the reflector, on the stack at the sizes that have their own instance
-    let (mut stack, mut heap) = ([0.0; 16], Vec::new());
-    let v: &mut [f64] = if n <= stack.len() {
-        &mut stack[..n]
-    } else {
-        heap.resize(n, 0.0);
-        &mut heap
-    };
     for k in 0..n - 2 {
         // reflect x = a[k+1.., k] onto alpha e_1
         let m = n - k - 1;
@@ -445,8 +439,7 @@ mod tests {
     fn similar_matrices_from_known_spectra() {
         // V diag(blocks) V^-1 with a known spectrum, V well conditioned
         // (identity plus a small random part), sizes 2 to 10, and 17 and 24
-        // (the general instance, past the sized ones, with its scratch on the
-        // heap)
+        // (the general instance, past the sized ones)
         let mut rnd = uniform(7);
         for n in (2..=10).chain([17, 24]) {
             let mut want = Vec::new();
