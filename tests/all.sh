@@ -40,6 +40,17 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "cargo doc (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
 
+step "the lean library: what a build.rs compiles, clean on its own"
+# gainsched-codegen without features (a firmware build.rs's view of it) must
+# not pull in the CLI's or the plots' crates, and must lint clean alone (the
+# workspace steps above see it with the features the CLI enables)
+lean=$(cargo tree --manifest-path codegen/Cargo.toml --no-default-features -e normal --prefix none)
+if echo "$lean" | grep -E '^(clap|plotters|plotters-backend|png|ab_glyph|ttf-noto-sans|mimalloc) '; then
+    echo "error: the lean gainsched-codegen depends on the crates above" >&2
+    exit 1
+fi
+cargo clippy -p gainsched-codegen --lib -- -D warnings
+
 step "gainsched-runtime for thumbv7em-none-eabihf (no_std)"
 cargo build -p gainsched-runtime --target thumbv7em-none-eabihf --release
 
@@ -52,8 +63,8 @@ cargo test --workspace
 # `cargo build` in the dev profile (cargo keys its artifacts by profile, so
 # that rebuilds the codegen crate), would cost minutes for seconds saved.
 gainsched=target/debug/gainsched
-if [ ! -x "$gainsched" ] || [ "$gainsched" -ot codegen/src/main.rs ]; then
-    echo "error: $gainsched is missing or older than codegen/src/main.rs after cargo test" >&2
+if [ ! -x "$gainsched" ] || [ "$gainsched" -ot codegen/cli/src/main.rs ]; then
+    echo "error: $gainsched is missing or older than codegen/cli/src/main.rs after cargo test" >&2
     exit 1
 fi
 

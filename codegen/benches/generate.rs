@@ -1,5 +1,5 @@
 //! Generation time of the RoboFly envelope at 21 x 21 and 101 x 101 grid
-//! points: the numeric pipeline alone (`schedule::run`: trim, exact
+//! points: the numeric pipeline alone (`grid::run`: trim, exact
 //! linearization, ZOH, DARE, midpoint checks) and the whole `generate`
 //! (pipeline + emission + formatting), on one thread and on all threads.
 //!
@@ -7,7 +7,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gainsched_codegen::generate::generate;
-use gainsched_codegen::schedule;
+use gainsched_codegen::grid;
 use gainsched_codegen::spec::Spec;
 use std::hint::black_box;
 use std::path::Path;
@@ -56,7 +56,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("generate");
     g.sample_size(20);
     g.bench_function("pipeline_21x21_1thread", |b| {
-        b.iter(|| one_thread(|| black_box(schedule::run(&s21).expect("grid"))))
+        b.iter(|| one_thread(|| black_box(grid::run(&s21).expect("grid"))))
     });
     g.bench_function("generate_21x21_1thread", |b| {
         b.iter(|| one_thread(|| black_box(generate(&s21).expect("generate"))))

@@ -19,10 +19,14 @@ use faer::Mat;
 use gainsched_codegen::design::lqr::design_at;
 use gainsched_codegen::design::riccati::{self, RiccatiProblem};
 use gainsched_codegen::design::TimeDomain;
-use gainsched_codegen::lqr_file::LqrFile;
 use gainsched_codegen::model::Robofly;
 use std::hint::black_box;
 use std::path::PathBuf;
+
+// The CLI's `gainsched lqr FILE` format, read by the same code as the CLI.
+#[path = "../cli/src/lqr_file.rs"]
+mod lqr_file;
+use lqr_file::LqrFile;
 
 /// One benchmark case: a name and an owned problem.
 struct Case {

@@ -1,9 +1,10 @@
 //! `generate(&Spec)`: the pure entry point (reads no environment, writes no
 //! files), and the thin helpers for the CLI and for `build.rs`.
 
+use crate::design::mpc::MpcError;
 use crate::design::TimeDomain;
 use crate::emit::{self, EmitError};
-use crate::schedule::{self, GridError, GridResult};
+use crate::grid::{self, GridError, GridResult};
 use crate::spec::{ReadError, Spec};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -37,7 +38,7 @@ pub struct Timings {
     /// Reading and checking the spec (zero when [`generate`] is handed a
     /// parsed [`Spec`]).
     pub read: Duration,
-    /// The grid pipeline ([`schedule::run`]): trims, exact linearizations,
+    /// The grid pipeline ([`grid::run`]): trims, exact linearizations,
     /// zero-order holds, Riccati solves and their checks, midpoint checks.
     pub pipeline: Duration,
     /// The MPC design (zero without an `[mpc]` section).
@@ -70,11 +71,20 @@ pub enum GenerateError {
     #[error(transparent)]
     Grid(#[from] GridError),
     /// The MPC could not be built.
-    #[error("{0}")]
-    Mpc(String),
+    #[error("{}: {source}", file.display())]
+    Mpc {
+        /// The spec file.
+        file: PathBuf,
+        /// Cause (boxed: the MPC's errors are large, and generation's
+        /// result should stay small).
+        source: Box<MpcError>,
+    },
     /// Internal emission failure.
     #[error(transparent)]
     Emit(#[from] EmitError),
+    /// [`build_rs`] was called outside a build script.
+    #[error("$OUT_DIR: cannot write: OUT_DIR is not set (call this from build.rs)")]
+    NoOutDir,
     /// Writing the output failed.
     #[error("{path}: cannot write: {source}")]
     Write {
@@ -88,16 +98,19 @@ pub enum GenerateError {
 /// Runs the pipeline and emits the module.
 pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
     let start = Instant::now();
-    let grid = schedule::run(spec)?;
+    let grid = grid::run(spec)?;
     let pipeline = start.elapsed();
     let start = Instant::now();
-    let mpc = match spec.mpc {
-        Some(_) => Some(
-            crate::design::mpc::design(spec, None)
-                .map_err(|e| GenerateError::Mpc(format!("{}: {e}", spec.file.display())))?,
-        ),
-        None => None,
-    };
+    let mpc =
+        match spec.mpc {
+            Some(_) => Some(crate::design::mpc::design(spec, None).map_err(|source| {
+                GenerateError::Mpc {
+                    file: spec.file.clone(),
+                    source: Box::new(source),
+                }
+            })?),
+            None => None,
+        };
     let mpc_time = start.elapsed();
     let start = Instant::now();
     let source = format!(
@@ -108,10 +121,10 @@ pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
     let table_bytes = emit::table_bytes(spec);
     let mpc_bytes = mpc
         .as_ref()
-        .map_or(0, |d| crate::emit_mpc::table_bytes(d, spec.precision));
+        .map_or(0, |d| crate::emit::mpc::table_bytes(d, spec.precision));
     let mut report = report(spec, &grid, table_bytes);
     if let Some(d) = &mpc {
-        let _ = writeln!(report, "{}", crate::emit_mpc::summary(d));
+        let _ = writeln!(report, "{}", crate::emit::mpc::summary(d));
         let sides: Vec<String> = d
             .admm
             .input_blocks
@@ -296,13 +309,7 @@ pub fn build_rs(spec: impl AsRef<Path>) -> Result<PathBuf, GenerateError> {
     println!("cargo:rerun-if-changed={}", spec.display());
     let out_dir = std::env::var_os("OUT_DIR")
         .map(PathBuf::from)
-        .ok_or_else(|| GenerateError::Write {
-            path: PathBuf::from("$OUT_DIR"),
-            source: std::io::Error::new(
-                std::io::ErrorKind::NotFound,
-                "OUT_DIR is not set (call this from build.rs)",
-            ),
-        })?;
+        .ok_or(GenerateError::NoOutDir)?;
     let g = generate_file(spec)?;
     let path = out_dir.join(&g.file_name);
     write_if_changed(&path, &g.source)?;

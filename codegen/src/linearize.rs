@@ -1,6 +1,6 @@
 //! Linearization at an operating point and exact zero-order-hold discretization.
 
-use crate::dense::{self, Lu};
+use crate::linalg::dense::{self, Lu};
 use crate::model::{jacobians, Dynamics};
 use faer::{Mat, MatRef};
 
@@ -141,7 +141,7 @@ const THETA13: f64 = 5.371920351148152;
 /// augmented RoboFly matrix needs degree 5: three products instead of six).
 ///
 /// A matrix whose pattern decouples into blocks (see
-/// [`crate::design::blocks`]; RoboFly's augmented ZOH matrix at zero roll is
+/// [`crate::linalg::blocks`]; RoboFly's augmented ZOH matrix at zero roll is
 /// an 8 x 8 longitudinal and a 5 x 5 lateral block) is exponentiated block
 /// by block, with the degree and scaling chosen from the 1-norm of the whole
 /// matrix, so every block sees the same operations as in the undivided
@@ -157,14 +157,14 @@ pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>, DiscretizeError> {
 
 /// [`expm`] of the column-major `n x n` buffer `m`, block by block.
 fn expm_raw(m: &[f64], n: usize) -> Result<Vec<f64>, DiscretizeError> {
-    let parts = crate::design::blocks::of_matrix(MatRef::from_column_major_slice(m, n, n));
+    let parts = crate::linalg::blocks::of_matrix(MatRef::from_column_major_slice(m, n, n));
     expm_blocks(m, n, &parts)
 }
 
 /// [`expm_raw`] over given blocks (a partition of the indices that
 /// decouples `m`).
 fn expm_blocks(m: &[f64], n: usize, parts: &[Vec<usize>]) -> Result<Vec<f64>, DiscretizeError> {
-    use crate::design::blocks;
+    use crate::linalg::blocks;
     let norm = m
         .chunks_exact(n.max(1))
         .map(|col| col.iter().map(|v| v.abs()).sum::<f64>())
@@ -298,7 +298,7 @@ fn expm_sized<S: dense::Size>(size: S, m: &[f64], norm: f64) -> Result<Vec<f64>,
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dense::from_rows;
+    use crate::linalg::dense::from_rows;
 
     #[test]
     fn scalar_system_closed_form() {
@@ -370,7 +370,7 @@ mod tests {
                     s * (((3 * i + 7 * j) % 5) as f64 - 2.0) / 4.0
                 }
             });
-            let parts = crate::design::blocks::of_matrix(m.as_ref());
+            let parts = crate::linalg::blocks::of_matrix(m.as_ref());
             assert_eq!(parts.len(), 2);
             let mr = m.as_ref();
             let raw: Vec<f64> = (0..5)

@@ -115,8 +115,8 @@ fn robofly_jacobians_match_central_differences() {
 
 #[test]
 fn linear_model_jacobians_are_its_matrices() {
-    let a = gainsched_codegen::dense::from_rows(&[&[0.0, 1.0], &[-2.0, -0.5]]);
-    let b = gainsched_codegen::dense::from_rows(&[&[0.0], &[3.0]]);
+    let a = gainsched_codegen::linalg::dense::from_rows(&[&[0.0, 1.0], &[-2.0, -0.5]]);
+    let b = gainsched_codegen::linalg::dense::from_rows(&[&[0.0], &[3.0]]);
     let model = Linear::new(a.clone(), b.clone(), None).unwrap();
     let (ja, jb) = jacobians(&model, &[0.3, -1.0], &[2.0]);
     assert_eq!(ja, a);

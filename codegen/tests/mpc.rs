@@ -315,7 +315,7 @@ fn an_unreachable_tolerance_is_an_error_not_a_silent_table() {
 /// active-set projection inside `recognize_coupled` and in the runtime.
 #[test]
 fn the_envelope_limits_have_the_closed_form_projection() {
-    use gainsched_codegen::design::mpc::admm::recognize_coupled;
+    use gainsched_codegen::limits::recognize_coupled;
     let (_, d) = envelope();
     let c = d.admm.coupled.as_ref().expect("recognized");
     assert_eq!(

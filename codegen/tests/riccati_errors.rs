@@ -6,11 +6,11 @@
 //! (our deliberate choice; see the tests at the end).
 
 use faer::Mat;
-use gainsched_codegen::dense::from_rows;
 use gainsched_codegen::design::riccati::{
     solve, solve_weighted, RiccatiError, RiccatiProblem, RiccatiSolution, Weights,
 };
 use gainsched_codegen::design::TimeDomain;
+use gainsched_codegen::linalg::dense::from_rows;
 
 fn eye(n: usize) -> Mat<f64> {
     Mat::identity(n, n)

@@ -270,7 +270,7 @@ const GROUPS: bool = cfg!(any(
 mod tests {
     use super::*;
     use crate::constraints::InputConstraints;
-    use crate::project::ProjectionOutcome;
+    use crate::projection::ProjectionOutcome;
 
     /// A fixed stream in `[-1, 1)` (SplitMix64).
     fn uniform(seed: u64) -> impl FnMut() -> f64 {

@@ -69,7 +69,7 @@
 
 use crate::constraints::InputConstraints;
 use crate::coupled::CoupledBox;
-use crate::project::ProjectionOutcome;
+use crate::projection::ProjectionOutcome;
 use crate::scalar::{all_finite, Scalar};
 use crate::status::Status;
 use crate::FORMAT_VERSION;

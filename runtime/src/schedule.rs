@@ -5,7 +5,7 @@ use crate::constraints::InputConstraints;
 use crate::coupled::CoupledBox;
 use crate::interp::{blend_mat, blend_vec, Stencil};
 use crate::law::feedback;
-use crate::project::{Dual, ProjectionOutcome};
+use crate::projection::{Dual, ProjectionOutcome};
 use crate::scalar::{all_finite, Scalar};
 use crate::status::Status;
 use crate::FORMAT_VERSION;

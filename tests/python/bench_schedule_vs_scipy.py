@@ -15,7 +15,7 @@ Run from the repository root, after `bash tests/python/venv.sh`:
    GAINSCHED_RUNS runs (each into a fresh output directory, so that every run
    really writes its file), reads the numeric pipeline's own time from the
    `timings:` line on stderr, and runs it once more with --json for the per-node
-   gains. The binary is built (cargo build --release -p gainsched-codegen) if
+   gains. The binary is built (cargo build --release -p gainsched-cli) if
    it is missing or older than a source file of the codegen crate.
 3. Runs the same loop in NumPy/SciPy: the RoboFly 10-state model as in
    codegen/src/model/robofly.rs (Table-1 parameters, yaw rate 0, no drag,
@@ -359,8 +359,8 @@ def ensure_binary():
     if reason is None:
         return
     print(f"building gainsched ({BINARY} is {reason}): "
-          "cargo build --release -p gainsched-codegen ...", flush=True)
-    subprocess.run(["cargo", "build", "--release", "-p", "gainsched-codegen"],
+          "cargo build --release -p gainsched-cli ...", flush=True)
+    subprocess.run(["cargo", "build", "--release", "-p", "gainsched-cli"],
                    cwd=REPO, check=True)
 
 

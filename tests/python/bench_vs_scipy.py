@@ -175,7 +175,7 @@ def main():
     open(log, "w").close()
     env = cargo_env()
     print("building gainsched (release) ...", flush=True)
-    build = ["cargo", "build", "--release", "-p", "gainsched-codegen", "--bin", "gainsched"]
+    build = ["cargo", "build", "--release", "-p", "gainsched-cli", "--bin", "gainsched"]
     run(build, log, env)
     cases = problems()
     load_start = os.getloadavg()[0]

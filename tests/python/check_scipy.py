@@ -2,7 +2,7 @@
 """Cross-check of `gainsched lqr` against SciPy's Riccati solvers.
 
 Run from the repository root, after `bash tests/python/venv.sh` and
-`cargo build --release -p gainsched-codegen`:
+`cargo build --release -p gainsched-cli`:
 
     target/py-venv/bin/python tests/python/check_scipy.py --bin target/release/gainsched
 
@@ -257,7 +257,7 @@ def main():
     binary = os.path.abspath(args.bin)
     if not os.access(binary, os.X_OK):
         print(f"check_scipy.py: {binary} is not an executable; build it with "
-              "`cargo build --release -p gainsched-codegen`", file=sys.stderr)
+              "`cargo build --release -p gainsched-cli`", file=sys.stderr)
         print("0 passed, 1 failed")
         return 1
     import scipy

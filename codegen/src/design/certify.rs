@@ -2,10 +2,10 @@
 //! stabilizability and detectability (Popov-Belevitch-Hautus tests) and
 //! closed-loop spectra.
 //!
-//! The spectra come from [`super::eig`] (a small deterministic Hessenberg QR),
+//! The spectra come from [`crate::linalg::eig`] (a small deterministic Hessenberg QR),
 //! the singular values and symmetric eigenvalues from faer. They decide
 //! pass/fail and give the reported spectra; they never produce a number that
-//! is emitted into a table (see [`crate::dense`] for why).
+//! is emitted into a table (see [`crate::linalg::dense`] for why).
 
 use crate::design::TimeDomain;
 use faer::{c64, Mat, MatRef};
@@ -14,7 +14,7 @@ use faer::{c64, Mat, MatRef};
 /// imaginary part for a stable report order. `None` if the QR algorithm fails.
 ///
 /// A matrix whose nonzero pattern splits into decoupled blocks (see
-/// [`super::blocks`]) is permutation-similar to a block-diagonal matrix, so
+/// [`crate::linalg::blocks`]) is permutation-similar to a block-diagonal matrix, so
 /// its spectrum is the union of the blocks' spectra: each block is solved on
 /// its own (RoboFly's closed loop at zero roll is a 6 x 6 and a 4 x 4 block,
 /// a third of the work of the 10 x 10 QR). The grouping comes from exact
@@ -23,10 +23,10 @@ pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
     if a.nrows() == 0 {
         return Some(Vec::new());
     }
-    let blocks = super::blocks::of_matrix(a);
+    let blocks = crate::linalg::blocks::of_matrix(a);
     let mut v: Vec<(f64, f64)> = Vec::with_capacity(a.nrows());
     if blocks.len() == 1 {
-        v.extend(super::eig::eigenvalues(a)?);
+        v.extend(crate::linalg::eig::eigenvalues(a)?);
     } else {
         for b in &blocks {
             if let [i] = b[..] {
@@ -37,14 +37,15 @@ pub fn eigenvalues(a: MatRef<'_, f64>) -> Option<Vec<(f64, f64)>> {
                 continue;
             }
             let k = b.len();
-            let mut block = crate::dense::pool::take(k * k);
+            let mut block = crate::linalg::dense::pool::take(k * k);
             for (jj, &j) in b.iter().enumerate() {
                 for (ii, &i) in b.iter().enumerate() {
                     block[jj * k + ii] = a[(i, j)];
                 }
             }
-            let eig = super::eig::eigenvalues(MatRef::from_column_major_slice(&block, k, k));
-            crate::dense::pool::give(block);
+            let eig =
+                crate::linalg::eig::eigenvalues(MatRef::from_column_major_slice(&block, k, k));
+            crate::linalg::dense::pool::give(block);
             v.extend(eig?);
         }
     }
@@ -59,7 +60,7 @@ pub fn symmetric_extremes(a: MatRef<'_, f64>) -> Option<(f64, f64)> {
         return Some((0.0, 0.0));
     }
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for b in super::blocks::of_matrix(a) {
+    for b in crate::linalg::blocks::of_matrix(a) {
         if let [i] = b[..] {
             if !a[(i, i)].is_finite() {
                 return None;
@@ -68,7 +69,7 @@ pub fn symmetric_extremes(a: MatRef<'_, f64>) -> Option<(f64, f64)> {
             hi = hi.max(a[(i, i)]);
             continue;
         }
-        let ev = super::blocks::sub(a, &b)
+        let ev = crate::linalg::blocks::sub(a, &b)
             .self_adjoint_eigenvalues(faer::Side::Lower)
             .ok()?;
         lo = ev.iter().copied().fold(lo, f64::min);
@@ -157,7 +158,9 @@ pub fn uncontrollable_unstable_mode(
     b: MatRef<'_, f64>,
     eig_a: &[(f64, f64)],
 ) -> Option<(f64, f64)> {
-    let scale = crate::dense::fro(a).max(crate::dense::fro(b)).max(1.0);
+    let scale = crate::linalg::dense::fro(a)
+        .max(crate::linalg::dense::fro(b))
+        .max(1.0);
     eig_a.iter().copied().find(|&l| {
         is_unstable(domain, l, RANK_TOL * scale)
             && pbh_sigma_min(a, b, l, false) <= RANK_TOL * scale
@@ -174,7 +177,9 @@ pub fn unobservable_boundary_mode(
     c: MatRef<'_, f64>,
     eig_a: &[(f64, f64)],
 ) -> Option<(f64, f64)> {
-    let scale = crate::dense::fro(a).max(crate::dense::fro(c)).max(1.0);
+    let scale = crate::linalg::dense::fro(a)
+        .max(crate::linalg::dense::fro(c))
+        .max(1.0);
     eig_a.iter().copied().find(|&l| {
         is_on_boundary(domain, l, RANK_TOL * scale)
             && pbh_sigma_min(a, c, l, true) <= RANK_TOL * scale

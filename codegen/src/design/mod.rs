@@ -1,16 +1,13 @@
 //! The design stage: Riccati solvers, their certificates, and LQR at an
 //! operating point.
 
-pub mod blocks;
 pub mod certify;
-mod doubling;
-pub mod eig;
 pub mod lqr;
 pub mod mpc;
-mod refine;
+pub mod point;
 pub mod riccati;
 
-pub use refine::{lyapunov, stein};
+pub use riccati::{lyapunov, stein};
 
 use serde::{Deserialize, Serialize};
 

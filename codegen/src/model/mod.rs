@@ -4,10 +4,12 @@
 mod dual;
 mod linear;
 mod robofly;
+mod trim_spec;
 
 pub use dual::{Dual, DualN, Real};
 pub use linear::{Linear, LinearError};
 pub use robofly::{Drag, Robofly, RoboflyParams};
+pub use trim_spec::TrimSpec;
 
 use faer::Mat;
 
@@ -255,7 +257,7 @@ impl Dynamics for Model {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::design::mpc::tune::SplitMix;
+    use crate::rng::SplitMix;
 
     /// One [`Dual`] pass per column: the reference the lanes must match.
     fn one_direction(model: &Robofly, x: &[f64], u: &[f64], v: usize) -> Vec<f64> {

@@ -275,9 +275,9 @@ impl Robofly {
 
     /// Level hover at the origin: every state 0, inputs `[A, dA, Vo]` free
     /// (initial guess `A = 120 V`) so that `w' = p' = q' = 0`.
-    pub fn hover_trim_spec() -> crate::trim::TrimSpec {
+    pub fn hover_trim_spec() -> super::TrimSpec {
         let mut values = std::collections::BTreeMap::new();
         values.insert("A".to_string(), 120.0);
-        crate::trim::TrimSpec::new(values, &["A", "dA", "Vo"], &["w", "p", "q"])
+        super::TrimSpec::new(values, &["A", "dA", "Vo"], &["w", "p", "q"])
     }
 }

@@ -7,7 +7,7 @@ use super::tables::{scheduled_law, ScheduledLaw, NU, NX};
 use crate::design::mpc::admm::{AdmmRunner, HostMemory};
 use crate::design::mpc::host::{HostSolver, HostStatus};
 use crate::design::mpc::MpcDesign;
-use crate::schedule::GridResult;
+use crate::grid::GridResult;
 use crate::spec::{Constraints, Spec};
 use faer::Mat;
 use gainsched_runtime::Status;
@@ -95,7 +95,7 @@ impl Controller for Lqr {
 /// The node a single-gain controller uses: the one nearest hover (every
 /// scheduling variable 0), ties to the lower index.
 pub fn hover_node(d: &Design<'_>) -> usize {
-    let dist = |n: &crate::schedule::NodeResult| -> f64 {
+    let dist = |n: &crate::grid::NodeResult| -> f64 {
         n.values
             .iter()
             .zip(&d.spec.axes)

@@ -5,10 +5,12 @@
 //! - [`scenario`]: flights as data (TOML), [`reference`](mod@reference): their set points;
 //! - [`sensor`]: exact state or motion capture;
 //! - [`controller`]: `hover-lqr`, `scheduled-lqr`, `mpc-admm`, `mpc-clarabel`;
-//! - [`flight`]: the loop and its metrics.
+//! - [`flight`]: the loop and its metrics;
+//! - [`output`]: the metrics table and JSON, a flight's CSV.
 
 pub mod controller;
 pub mod flight;
+pub mod output;
 pub mod plant;
 pub mod plot;
 pub mod reference;

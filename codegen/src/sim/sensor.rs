@@ -4,7 +4,7 @@
 
 use super::plant::{idx, NX};
 use super::scenario::Mocap;
-use crate::design::mpc::tune::SplitMix;
+use crate::rng::SplitMix;
 
 /// Deterministic random numbers: the generator's SplitMix64 with
 /// Box-Muller normals.

@@ -2,8 +2,8 @@
 //! runtime's own `Schedule::control`: the simulator flies exactly the code
 //! and the numbers the firmware uses.
 
-use crate::design::mpc::admm::padded_rows;
-use crate::schedule::GridResult;
+use crate::grid::GridResult;
+use crate::limits::padded_rows;
 use crate::spec::Spec;
 use gainsched_runtime::{InputConstraints, Schedule, Status};
 

@@ -21,8 +21,9 @@
 //! start = 1.75                        # cold-start blend b0 >= 0
 //! ```
 
+use super::ctx::Ctx;
 use super::raw::RawMpc;
-use super::resolve::{Ctx, Spec};
+use super::Spec;
 use super::SpecError;
 use crate::spec::ModelSpec;
 use faer::Mat;

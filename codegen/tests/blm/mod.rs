@@ -7,11 +7,11 @@
 pub use faer::linalg::solvers::DenseSolveCore;
 pub use faer::prelude::*;
 pub use faer::{Mat, MatRef, Side};
-pub use gainsched_codegen::dense::from_rows;
 pub use gainsched_codegen::design::riccati::{
     solve, RiccatiError, RiccatiProblem, RiccatiSolution,
 };
 pub use gainsched_codegen::design::TimeDomain;
+pub use gainsched_codegen::linalg::dense::from_rows;
 
 /// The accuracy target of the solver: relative residual.
 pub const RESIDUAL_TARGET: f64 = 1e-10;

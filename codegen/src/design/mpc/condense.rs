@@ -1,7 +1,7 @@
 //! Condensing: the MPC over `N` stages as one dense QP in the inputs.
 
 use super::MpcError;
-use crate::dense;
+use crate::linalg::dense;
 use faer::Mat;
 
 /// The condensed QP `min 1/2 U'HU + q'U  s.t.  C U <= b`, `q = F dx0`, over

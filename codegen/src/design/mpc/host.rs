@@ -165,7 +165,7 @@ impl HostSolver {
             (false, false) => 0.0,
         });
         let rhs = faer::Mat::from_fn(m, 1, |r, _| if r < n { -q[r] } else { self.b[w[r - n]] });
-        let sol = crate::dense::Lu::new(kkt.as_ref())
+        let sol = crate::linalg::dense::Lu::new(kkt.as_ref())
             .ok()?
             .solve(rhs.as_ref());
         let x: Vec<f64> = (0..n).map(|i| sol[(i, 0)]).collect();

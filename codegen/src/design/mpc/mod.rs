@@ -36,18 +36,22 @@
 //! - target: `gainsched_runtime::Mpc` (ADMM, fixed iterations, table
 //!   precision) over [`admm::AdmmTables`], whose `rho` and iteration count
 //!   [`tune::tune`] chooses offline against Clarabel.
+//!
+//! [`json`] compares the three answers (Clarabel, ADMM, LQR) for one state
+//! and exports sampled instances for other solvers (`gainsched mpc`).
 
 pub mod admm;
 pub mod condense;
 pub mod host;
+pub mod json;
 pub mod tune;
 
-use crate::design::riccati::{self, RiccatiProblem, RiccatiSolution};
-use crate::design::TimeDomain;
-use crate::linearize::{linearize, zoh};
+use crate::design::point::{design_point, Plant, PointError, PointRequest, Weights};
+use crate::design::riccati::RiccatiSolution;
+use crate::limits::Limits;
+use crate::model::Model;
 use crate::spec::{ModelSpec, MpcConfig, Precision, Spec};
-use crate::trim::trim;
-use admm::{runner, AdmmRunner, AdmmTables, Limits};
+use admm::{runner, AdmmRunner, AdmmTables};
 use condense::{condense, CondensedQp, QpData};
 use faer::Mat;
 use host::{HostSolution, HostSolver};
@@ -96,7 +100,8 @@ pub enum MpcError {
         /// Operating point label.
         point: String,
         /// Cause.
-        cause: String,
+        #[source]
+        cause: MpcPointError,
     },
     /// Clarabel refused the problem.
     #[error("{0}")]
@@ -131,6 +136,20 @@ pub enum MpcError {
         /// Rows.
         nc: usize,
     },
+}
+
+/// Why the MPC's operating point could not be designed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MpcPointError {
+    /// Trim, linearization, zero-order hold or Riccati failed.
+    #[error(transparent)]
+    Point(#[from] PointError),
+    /// A linear model with several matrices, and no node named.
+    #[error("a linear model needs a grid node")]
+    NoNode,
+    /// A continuous-time spec.
+    #[error("the MPC needs a discrete rate")]
+    NoRate,
 }
 
 /// The MPC of a spec: operating point, QP, ADMM tables and their tuning.
@@ -215,47 +234,48 @@ pub fn design(spec: &Spec, horizon: Option<usize>) -> Result<MpcDesign, MpcError
         file: spec.file.display().to_string(),
     })?;
     let horizon = horizon.unwrap_or(cfg.horizon);
-    let label = crate::schedule::label(spec, &cfg.point);
-    let fail = |cause: String| MpcError::Design {
+    let label = spec.label(&cfg.point);
+    let fail = |cause: MpcPointError| MpcError::Design {
         point: label.clone(),
         cause,
     };
-    let (x_trim, u_trim, a, b) = match &spec.model {
+    let hz = spec.rate_hz.ok_or_else(|| fail(MpcPointError::NoRate))?;
+    let weights = Weights::Unchecked {
+        q: cfg.q.as_ref(),
+        r: cfg.r.as_ref(),
+    };
+    let op = match &spec.model {
         ModelSpec::Nonlinear(model) => {
             let mut ts = spec.trim.clone();
             for (ax, v) in spec.axes.iter().zip(&cfg.point) {
                 ts.values.insert(ax.variable.clone(), *v);
             }
-            let tp = trim(model, &ts, &label, None).map_err(|e| fail(format!("no trim: {e}")))?;
-            let lin = linearize(model, &tp.x, &tp.u);
-            (tp.x, tp.u, lin.a, lin.b)
+            design_point(&PointRequest {
+                plant: Plant::Nonlinear {
+                    model,
+                    trim: &ts,
+                    warm: None,
+                },
+                label: &label,
+                limits: None,
+                rate_hz: Some(hz),
+                weights,
+            })
         }
         ModelSpec::Linear(ms) => {
-            let node = cfg
-                .node
-                .ok_or_else(|| fail("a linear model needs a grid node".into()))?;
+            let node = cfg.node.ok_or_else(|| fail(MpcPointError::NoNode))?;
             let m = if ms.len() == 1 { &ms[0] } else { &ms[node] };
-            (
-                vec![0.0; spec.states.len()],
-                vec![0.0; spec.inputs.len()],
-                m.a().clone(),
-                m.b().clone(),
-            )
+            design_point::<Model>(&PointRequest {
+                plant: Plant::Linear { a: m.a(), b: m.b() },
+                label: &label,
+                limits: None,
+                rate_hz: Some(hz),
+                weights,
+            })
         }
-    };
-    let hz = spec
-        .rate_hz
-        .ok_or_else(|| fail("the MPC needs a discrete rate".into()))?;
-    let (a_d, b_d) = zoh(a.as_ref(), b.as_ref(), hz).map_err(|e| fail(e.to_string()))?;
-    let lqr = riccati::solve(&RiccatiProblem {
-        domain: TimeDomain::Discrete,
-        a: a_d.as_ref(),
-        b: b_d.as_ref(),
-        q: cfg.q.as_ref(),
-        r: cfg.r.as_ref(),
-        s: None,
-    })
-    .map_err(|e| fail(e.to_string()))?;
+    }
+    .map_err(|e| fail(e.into()))?;
+    let (x_trim, u_trim, a_d, b_d, lqr) = (op.trim.x, op.trim.u, op.design_a, op.design_b, op.lqr);
     let c = &spec.constraints;
     let qp = condense(
         &QpData {

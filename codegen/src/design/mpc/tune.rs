@@ -2,10 +2,12 @@
 //! runtime's ADMM (in the table precision) with Clarabel on sampled initial
 //! states.
 
-use super::admm::{runner, tables, AdmmRunner, AdmmTables, Limits};
+use super::admm::{runner, tables, AdmmRunner, AdmmTables};
 use super::condense::CondensedQp;
 use super::host::{HostSolver, HostStatus};
 use super::MpcError;
+use crate::limits::Limits;
+use crate::rng::SplitMix;
 use crate::spec::{AdmmConfig, Precision};
 use faer::Mat;
 use rayon::prelude::*;
@@ -56,29 +58,6 @@ pub struct Tuning {
     pub samples: usize,
     /// Samples whose Clarabel solution has an active limit at some stage.
     pub active: usize,
-}
-
-/// A deterministic generator (SplitMix64).
-#[derive(Debug, Clone)]
-pub struct SplitMix(u64);
-
-impl SplitMix {
-    /// Seeded generator.
-    pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-    /// Next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `[-1, 1)`.
-    pub fn symmetric(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64) * (2.0 / (1u64 << 53) as f64) - 1.0
-    }
 }
 
 /// `count` initial deviations `dx0`: random directions (uniform per state,

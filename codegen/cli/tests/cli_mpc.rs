@@ -1,0 +1,156 @@
+//! `gainsched mpc` as a user runs it on the shipped envelope spec: the three
+//! answers side by side, the JSON field names of the issue, the QP export,
+//! and one-line errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn gainsched(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gainsched"))
+        .args(args)
+        .output()
+        .expect("run gainsched")
+}
+
+fn envelope() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../schedules/robofly-envelope.toml")
+        .display()
+        .to_string()
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let out = gainsched(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn vec_of(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).fold(0.0, |m, (x, y)| m.max((x - y).abs()))
+}
+
+fn one_line_failure(out: &Output) -> String {
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    assert!(out.stdout.is_empty());
+    assert_eq!(stderr.lines().count(), 1, "not one line: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
+#[test]
+fn small_state_gives_three_equal_answers() {
+    let spec = envelope();
+    let v = json(&["mpc", &spec, "--x0", "0.01,0,0,0,0,0,0,0,0,0", "--json"]);
+    let (c, a, l) = (
+        vec_of(&v["clarabel"]["u0"]),
+        vec_of(&v["admm"]["u0"]),
+        vec_of(&v["lqr"]["u0"]),
+    );
+    assert_eq!(v["clarabel"]["status"], "solved");
+    assert_eq!(v["clarabel"]["U"].as_array().unwrap().len(), 10);
+    assert_eq!(v["admm"]["U"].as_array().unwrap().len(), 10);
+    assert!(v["admm"]["iterations"].as_u64().unwrap() >= 1);
+    assert_eq!(v["lqr"]["within_limits"], true);
+    assert!(max_diff(&c, &l) <= 1e-8 * 130.0, "{c:?} vs {l:?}");
+    assert!(max_diff(&a, &l) <= 1e-4 * 130.0, "{a:?} vs {l:?}");
+}
+
+#[test]
+fn large_step_saturates_and_both_solvers_keep_the_limits() {
+    let spec = envelope();
+    // The paper's weights read in SI are gentle (MODEL.md): it takes a
+    // 150 m/s sink rate and a 2 rad roll for the LQR to ask for more than the
+    // 250 V polytope allows
+    let v = json(&["mpc", &spec, "--x0", "0,0,0,0,0,-150,2,0,0,0", "--json"]);
+    assert_eq!(v["lqr"]["within_limits"], false, "{v}");
+    let tol = v["admm"]["tolerance"].as_f64().unwrap();
+    let (c, a) = (vec_of(&v["clarabel"]["u0"]), vec_of(&v["admm"]["u0"]));
+    assert!(max_diff(&c, &a) <= tol, "{c:?} vs {a:?}");
+    for u in [&c, &a] {
+        // A + |dA| + |Vo| <= 250 and A >= 0, up to f32 rounding
+        assert!(u[0] + u[1].abs() + u[2].abs() <= 250.0 + 3e-3, "{u:?}");
+        assert!(u[0] >= -1e-3, "{u:?}");
+    }
+    assert!(v["admm"]["status"].as_str().unwrap().contains("LIMITED"));
+}
+
+#[test]
+fn text_report_shows_the_three_solutions() {
+    let out = gainsched(&["mpc", &envelope(), "--x0", "0,0,0.02,0,0,0,0,0,0,0"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for word in ["clarabel", "admm", "lqr", "sequence", "rho ="] {
+        assert!(text.contains(word), "{word} missing from\n{text}");
+    }
+}
+
+#[test]
+fn export_writes_instances_with_both_solutions() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli_mpc");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("qp.json");
+    let out = gainsched(&[
+        "mpc",
+        &envelope(),
+        "--export-qp",
+        file.to_str().unwrap(),
+        "--samples",
+        "7",
+        "--horizon",
+        "4",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert_eq!(v["format"], "gainsched-mpc-qp/1");
+    assert_eq!(v["horizon"], 4);
+    assert_eq!(v["H"].as_array().unwrap().len(), 12);
+    assert_eq!(v["C"].as_array().unwrap().len(), 24);
+    assert!(v["l"].as_array().unwrap().iter().all(|x| x.is_null()));
+    let inst = v["instances"].as_array().unwrap();
+    assert_eq!(inst.len(), 7);
+    for i in inst {
+        assert_eq!(vec_of(&i["q"]).len(), 12);
+        assert_eq!(vec_of(&i["clarabel"]["dU"]).len(), 12);
+        assert_eq!(vec_of(&i["admm"]["dU"]).len(), 12);
+        assert_eq!(vec_of(&i["admm"]["u0"]).len(), 3);
+    }
+}
+
+#[test]
+fn bad_arguments_are_one_line_errors() {
+    let spec = envelope();
+    let e = one_line_failure(&gainsched(&["mpc", &spec, "--x0", "1,2,3"]));
+    assert!(e.contains("3 values but the model has 10 states"), "{e}");
+    let e = one_line_failure(&gainsched(&["mpc", &spec, "--x0", "0,0,0,0,0,0,0,x,0,0"]));
+    assert!(e.contains("'x' (state theta) is not a number"), "{e}");
+    let e = one_line_failure(&gainsched(&[
+        "mpc",
+        &spec,
+        "--x0",
+        "0,0,0,0,0,0,0,0,0,0",
+        "--horizon",
+        "0",
+    ]));
+    assert!(e.contains("--horizon"), "{e}");
+    let hover = spec.replace("robofly-envelope.toml", "robofly-hover.toml");
+    let e = one_line_failure(&gainsched(&["mpc", &hover, "--x0", "0,0,0,0,0,0,0,0,0,0"]));
+    assert!(e.contains("no [mpc] section"), "{e}");
+}
