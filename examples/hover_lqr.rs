@@ -20,11 +20,11 @@ fn main() {
             println!("hover amplitude A0 = {:.4} V", d.trim.u[0]);
             for (i, name) in model.input_names().iter().enumerate() {
                 let row: Vec<String> = (0..model.nx())
-                    .map(|j| format!("{:9.4}", d.solution.k[(i, j)]))
+                    .map(|j| format!("{:9.4}", d.lqr.k[(i, j)]))
                     .collect();
                 println!("K[{name:>2}] = [{}]", row.join(" "));
             }
-            println!("relative residual {:.2e}", d.solution.residual);
+            println!("relative residual {:.2e}", d.lqr.residual);
         }
         Err(e) => {
             eprintln!("hover_lqr: {e}");

@@ -17,7 +17,7 @@ fn runtime_law_matches_host_law_in_single_precision() {
         Some(1000.0),
     )
     .expect("hover design");
-    let k: [[f32; 10]; 3] = to_f32_rows(d.solution.k.as_ref());
+    let k: [[f32; 10]; 3] = to_f32_rows(d.lqr.k.as_ref());
     let u_trim: [f32; 3] = core::array::from_fn(|i| d.trim.u[i] as f32);
     let x_ref = [0.0f32; 10];
     // a few deviations of realistic size: cm, cm/s, degrees, deg/s
@@ -31,7 +31,7 @@ fn runtime_law_matches_host_law_in_single_precision() {
         let mut u = [0.0f32; 3];
         assert!(lqr_law(&k, &u_trim, &xf, &x_ref, &mut u));
         for (i, ui) in u.iter().enumerate() {
-            let host: f64 = d.trim.u[i] - (0..10).map(|j| d.solution.k[(i, j)] * x[j]).sum::<f64>();
+            let host: f64 = d.trim.u[i] - (0..10).map(|j| d.lqr.k[(i, j)] * x[j]).sum::<f64>();
             // f32 carries ~7 digits of the ~130 V amplitude
             assert!(
                 (f64::from(*ui) - host).abs() <= 1e-5 * host.abs().max(1.0),

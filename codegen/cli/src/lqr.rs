@@ -106,7 +106,7 @@ pub fn run_model(rate: Option<f64>, as_json: bool) -> Result<(), CliError> {
         return Ok(());
     }
     let kind = d.domain();
-    let s = &d.solution;
+    let s = &d.lqr;
     match rate {
         None => println!("RoboFly hover LQR, continuous time (the paper's design)"),
         Some(hz) => println!("RoboFly hover LQR, discrete time after zero-order hold at {hz} Hz"),

@@ -11,6 +11,7 @@ use crate::model::{Dynamics, TrimSpec};
 use crate::spec::Constraints;
 use crate::trim::{trim, TrimError, TrimPoint};
 use faer::{Mat, MatRef};
+use serde_json::{json, Value};
 
 /// Where the linear model of a point comes from.
 #[derive(Debug, Clone, Copy)]
@@ -92,8 +93,8 @@ pub struct OperatingPoint {
     pub design_a: Mat<f64>,
     /// See [`OperatingPoint::design_a`].
     pub design_b: Mat<f64>,
-    /// Continuous or discrete design.
-    pub domain: TimeDomain,
+    /// `None` for a continuous-time design, else the rate in Hz.
+    pub rate_hz: Option<f64>,
     /// The Riccati solution, gain and certificate.
     pub lqr: RiccatiSolution,
 }
@@ -168,7 +169,7 @@ pub fn design_point<M: Dynamics + ?Sized>(
         b,
         design_a,
         design_b,
-        domain,
+        rate_hz: req.rate_hz,
         lqr,
     })
 }
@@ -205,4 +206,56 @@ fn check_trim_inside(limits: &TrimLimits<'_>, u: &[f64]) -> Result<(), PointErro
         }
     }
     Ok(())
+}
+
+/// A matrix as a JSON array of rows.
+fn rows(m: MatRef<'_, f64>) -> Value {
+    json!(crate::linalg::dense::to_rows(m))
+}
+
+impl OperatingPoint {
+    /// Continuous time without a rate, discrete time at one.
+    pub fn domain(&self) -> TimeDomain {
+        match self.rate_hz {
+            None => TimeDomain::Continuous,
+            Some(_) => TimeDomain::Discrete,
+        }
+    }
+
+    /// The design as one JSON object (`gainsched lqr --model NAME --json`):
+    /// the solution's keys ([`RiccatiSolution::to_json`]) and `model`
+    /// (`name`), `rate_hz`, the `model`'s `states` and `inputs`, `x_trim`,
+    /// `u_trim`, `trim_residual`, the Jacobians `A` and `B`, at a rate the
+    /// discrete `A_d` and `B_d`, the weights `Q` and `R` the design was made
+    /// with, and the closed loop's `time_constants` (s, slowest first).
+    pub fn to_json<M: Dynamics + ?Sized>(
+        &self,
+        name: &str,
+        model: &M,
+        q: &Mat<f64>,
+        r: &Mat<f64>,
+    ) -> Value {
+        let kind = self.domain();
+        let mut o = self.lqr.to_json(kind);
+        o.insert("model".into(), json!(name));
+        o.insert("rate_hz".into(), json!(self.rate_hz));
+        o.insert("states".into(), json!(model.state_names()));
+        o.insert("inputs".into(), json!(model.input_names()));
+        o.insert("x_trim".into(), json!(self.trim.x));
+        o.insert("u_trim".into(), json!(self.trim.u));
+        o.insert("trim_residual".into(), json!(self.trim.target_residual));
+        o.insert("A".into(), rows(self.a.as_ref()));
+        o.insert("B".into(), rows(self.b.as_ref()));
+        if self.rate_hz.is_some() {
+            o.insert("A_d".into(), rows(self.design_a.as_ref()));
+            o.insert("B_d".into(), rows(self.design_b.as_ref()));
+        }
+        o.insert("Q".into(), rows(q.as_ref()));
+        o.insert("R".into(), rows(r.as_ref()));
+        o.insert(
+            "time_constants".into(),
+            json!(self.lqr.time_constants(kind, self.rate_hz)),
+        );
+        Value::Object(o)
+    }
 }
