@@ -162,18 +162,29 @@ fn set_scheduling(ts: &mut TrimSpec, spec: &Spec, values: &[f64]) {
     }
 }
 
-/// The nodes of one line along the last axis, in order: each trim starts
-/// from the previous node's (the spec's initial guess for the first, and
-/// after a failed trim), so a line's results depend only on the spec.
-fn design_line(
-    spec: &Spec,
-    weights: Option<&riccati::Weights>,
+/// A node after the first pass: its trim found (nonlinear models) or its
+/// matrices picked (linear ones).
+struct Trimmed<'a> {
+    values: Vec<f64>,
+    /// The node's label (made once, for the trim's messages and the result).
+    label: String,
+    /// [`Plant::Trimmed`] or [`Plant::Linear`].
+    plant: Plant<'a, Model>,
+}
+
+/// The first pass over one line along the last axis, whose first node has
+/// the flat index `first`: the trims in order, each starting from the
+/// previous node's (the spec's initial guess for the first, and after a
+/// failed trim), so a line's trims depend only on the spec, whichever
+/// thread runs it.
+fn trim_line<'a>(
+    spec: &'a Spec,
     first: usize,
     line: &[Vec<usize>],
-) -> Vec<Result<NodeResult, PointFailure>> {
+) -> Vec<Result<Trimmed<'a>, PointFailure>> {
+    let mut out = Vec::with_capacity(line.len());
     let mut warm: Option<Vec<f64>> = None;
     let mut ts = spec.trim.clone();
-    let mut out = Vec::with_capacity(line.len());
     for (k, idx) in line.iter().enumerate() {
         let values: Vec<f64> = spec
             .axes
@@ -182,19 +193,22 @@ fn design_line(
             .map(|(a, &i)| a.breakpoints[i])
             .collect();
         let label = spec.label(&values);
-        let result = match &spec.model {
+        let plant = match &spec.model {
             ModelSpec::Nonlinear(model) => {
                 set_scheduling(&mut ts, spec, &values);
-                design_node(
-                    spec,
-                    weights,
-                    &label,
-                    Plant::Nonlinear {
-                        model,
-                        trim: &ts,
-                        warm: warm.as_deref(),
-                    },
-                )
+                match trim(model, &ts, &label, warm.as_deref()) {
+                    Ok(tp) => {
+                        warm = Some(tp.free_values.clone());
+                        Plant::Trimmed { model, trim: tp }
+                    }
+                    Err(e) => {
+                        out.push(Err(PointFailure {
+                            label,
+                            cause: PointError::Trim(e).into(),
+                        }));
+                        continue;
+                    }
+                }
             }
             ModelSpec::Linear(ms) => {
                 let m = if ms.len() == 1 {
@@ -202,36 +216,43 @@ fn design_line(
                 } else {
                     &ms[first + k]
                 };
-                design_node::<Model>(spec, weights, &label, Plant::Linear { a: m.a(), b: m.b() })
+                Plant::Linear { a: m.a(), b: m.b() }
             }
         };
-        out.push(match result {
-            Ok(op) => {
-                if matches!(spec.model, ModelSpec::Nonlinear(_)) {
-                    warm = Some(op.trim.free_values.clone());
-                }
-                Ok(NodeResult {
-                    index: idx.clone(),
-                    values,
-                    label,
-                    x_trim: op.trim.x,
-                    u_trim: op.trim.u,
-                    trim_residual: op.trim.target_residual,
-                    remaining: op.trim.remaining,
-                    a: op.a,
-                    b: op.b,
-                    design_a: op.design_a,
-                    design_b: op.design_b,
-                    lqr: op.lqr,
-                })
-            }
-            Err(e) => Err(PointFailure {
-                label,
-                cause: e.into(),
-            }),
-        });
+        out.push(Ok(Trimmed {
+            values,
+            label,
+            plant,
+        }));
     }
     out
+}
+
+/// The rest of a node's design, from its first pass: [`design_point`].
+fn design_trimmed(
+    spec: &Spec,
+    weights: Option<&riccati::Weights>,
+    idx: &[usize],
+    t: Trimmed<'_>,
+) -> Result<NodeResult, PointFailure> {
+    let op = design_node(spec, weights, &t.label, t.plant).map_err(|e| PointFailure {
+        label: t.label.clone(),
+        cause: e.into(),
+    })?;
+    Ok(NodeResult {
+        index: idx.to_vec(),
+        values: t.values,
+        label: t.label,
+        x_trim: op.trim.x,
+        u_trim: op.trim.u,
+        trim_residual: op.trim.target_residual,
+        remaining: op.trim.remaining,
+        a: op.a,
+        b: op.b,
+        design_a: op.design_a,
+        design_b: op.design_b,
+        lqr: op.lqr,
+    })
 }
 
 /// [`design_point`] at one node, with the spec's limits, rate and weights.
@@ -241,7 +262,7 @@ fn design_node<M: Dynamics + ?Sized>(
     label: &str,
     plant: Plant<'_, M>,
 ) -> Result<OperatingPoint, PointError> {
-    design_point(&PointRequest {
+    design_point(PointRequest {
         plant,
         label,
         limits: Some(TrimLimits {
@@ -274,13 +295,20 @@ pub fn run(spec: &Spec) -> Result<GridResult, GridError> {
     };
     // Q and R are the same at every node: checked once
     let weights = riccati::Weights::new(spec.q.as_ref(), spec.r.as_ref(), None).ok();
-    let results: Vec<Result<NodeResult, PointFailure>> = lines
+    // the trims along each line in order (lines in parallel), then every
+    // node's design in parallel
+    let trims: Vec<Result<Trimmed<'_>, PointFailure>> = lines
         .par_iter()
         .enumerate()
-        .map(|(l, line)| design_line(spec, weights.as_ref(), l * last, line))
+        .map(|(l, line)| trim_line(spec, l * last, line))
         .collect::<Vec<_>>()
         .into_iter()
         .flatten()
+        .collect();
+    let results: Vec<Result<NodeResult, PointFailure>> = trims
+        .into_par_iter()
+        .zip(indices.par_iter())
+        .map(|(t, idx)| design_trimmed(spec, weights.as_ref(), idx, t?))
         .collect();
     let file = spec.file.display().to_string();
     let failures: Vec<PointFailure> = results

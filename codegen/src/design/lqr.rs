@@ -66,7 +66,7 @@ pub fn design_at<M: Dynamics + ?Sized>(
     r: &Mat<f64>,
     rate_hz: Option<f64>,
 ) -> Result<OperatingPoint, DesignError> {
-    design_point(&PointRequest {
+    design_point(PointRequest {
         plant: Plant::Nonlinear {
             model,
             trim: spec,

@@ -14,7 +14,7 @@ use faer::{Mat, MatRef};
 use serde_json::{json, Value};
 
 /// Where the linear model of a point comes from.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub enum Plant<'a, M: ?Sized> {
     /// Trim the nonlinear `model` by `trim`, starting from `warm` (the free
     /// variables' values at a neighbouring point, in [`TrimSpec::free`]
@@ -26,6 +26,16 @@ pub enum Plant<'a, M: ?Sized> {
         trim: &'a TrimSpec,
         /// Warm start.
         warm: Option<&'a [f64]>,
+    },
+    /// The nonlinear `model` at a trim found beforehand (by [`trim`]):
+    /// linearized exactly there. The grid trims each line along its last
+    /// axis in order, for the warm starts, and designs the nodes in
+    /// parallel after.
+    Trimmed {
+        /// The model.
+        model: &'a M,
+        /// Its trim.
+        trim: TrimPoint,
     },
     /// A linear model: its continuous-time `(A, B)`, in deviations from a
     /// zero trim.
@@ -52,7 +62,7 @@ pub enum Weights<'a> {
 }
 
 /// What to design at one point.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct PointRequest<'a, M: ?Sized> {
     /// The plant.
     pub plant: Plant<'a, M>,
@@ -126,7 +136,7 @@ pub enum PointError {
 /// linearization, the limits check of the trim input, zero-order hold at
 /// the rate if given, Riccati solve with its certificate.
 pub fn design_point<M: Dynamics + ?Sized>(
-    req: &PointRequest<'_, M>,
+    req: PointRequest<'_, M>,
 ) -> Result<OperatingPoint, PointError> {
     let (tp, a, b) = match req.plant {
         Plant::Nonlinear {
@@ -135,6 +145,10 @@ pub fn design_point<M: Dynamics + ?Sized>(
             warm,
         } => {
             let tp = trim(model, ts, req.label, warm)?;
+            let lin = linearize(model, &tp.x, &tp.u);
+            (tp, lin.a, lin.b)
+        }
+        Plant::Trimmed { model, trim: tp } => {
             let lin = linearize(model, &tp.x, &tp.u);
             (tp, lin.a, lin.b)
         }

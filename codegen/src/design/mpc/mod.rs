@@ -250,7 +250,7 @@ pub fn design(spec: &Spec, horizon: Option<usize>) -> Result<MpcDesign, MpcError
             for (ax, v) in spec.axes.iter().zip(&cfg.point) {
                 ts.values.insert(ax.variable.clone(), *v);
             }
-            design_point(&PointRequest {
+            design_point(PointRequest {
                 plant: Plant::Nonlinear {
                     model,
                     trim: &ts,
@@ -265,7 +265,7 @@ pub fn design(spec: &Spec, horizon: Option<usize>) -> Result<MpcDesign, MpcError
         ModelSpec::Linear(ms) => {
             let node = cfg.node.ok_or_else(|| fail(MpcPointError::NoNode))?;
             let m = if ms.len() == 1 { &ms[0] } else { &ms[node] };
-            design_point::<Model>(&PointRequest {
+            design_point::<Model>(PointRequest {
                 plant: Plant::Linear { a: m.a(), b: m.b() },
                 label: &label,
                 limits: None,
