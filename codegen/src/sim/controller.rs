@@ -5,12 +5,14 @@
 use super::scenario::ControllerKind;
 use super::tables::{scheduled_law, ScheduledLaw, NU, NX};
 use crate::design::mpc::admm::{AdmmRunner, HostMemory};
-use crate::design::mpc::host::{HostSolver, HostStatus};
-use crate::design::mpc::MpcDesign;
+use crate::design::mpc::host::HostStatus;
+use crate::design::mpc::soft::SoftSolver;
+use crate::design::mpc::{HostMpc, MpcDesign, MpcError};
 use crate::grid::GridResult;
+use crate::limits::padded_rows;
 use crate::spec::{Constraints, Spec};
 use faer::Mat;
-use gainsched_runtime::Status;
+use gainsched_runtime::{InputConstraints, ProjectionOutcome, Status};
 
 /// One control decision.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,8 +54,10 @@ pub struct Design<'a> {
     pub spec: &'a Spec,
     /// Its grid.
     pub grid: &'a GridResult,
-    /// Its MPC, when it has an `[mpc]` section.
+    /// Its target MPC, when it has an `[mpc]` section the target solves.
     pub mpc: Option<&'a MpcDesign>,
+    /// Its host MPC, when it has an `[mpc]` section.
+    pub host_mpc: Option<&'a HostMpc>,
 }
 
 fn f32s(v: &[f64]) -> Vec<f32> {
@@ -191,44 +195,80 @@ impl Controller for Admm {
     }
 }
 
+/// Clarabel on the blocked QP (the host reference of the MPC): solves
+/// every `every` ticks; every tick applies `u_trim - K dx + c_0` (the LQR
+/// plus the last solve's first correction), projected onto the actuator
+/// limits, as the target's loop does.
 struct Clarabel {
-    design: MpcDesign,
-    solver: HostSolver,
+    design: HostMpc,
+    solver: SoftSolver,
+    limits: InputConstraints<f64, NU, MAX_ROWS>,
+    tick: usize,
+    correction: [f64; NU],
+    status: Status,
 }
+
+/// Actuator rows the simulator's projection holds.
+const MAX_ROWS: usize = 16;
 
 impl Controller for Clarabel {
     fn control(&mut self, x: &[f64; NX], x_ref: &[f64; NX]) -> Decision {
         let d = &self.design;
         let trim: [f64; NU] = core::array::from_fn(|i| d.u_trim[i]);
         let dx: Vec<f64> = (0..NX).map(|i| x[i] - x_ref[i]).collect();
-        let fallback = |status: Status| Decision {
-            u: trim,
-            raw: trim,
-            status: status | Status::FALLBACK,
-            iterations: 0,
-        };
         if !dx.iter().all(|v| v.is_finite()) {
-            return fallback(Status::NON_FINITE_STATE);
+            self.tick = 0;
+            self.correction = [0.0; NU];
+            return Decision {
+                u: trim,
+                raw: trim,
+                status: Status::NON_FINITE_STATE | Status::FALLBACK,
+                iterations: 0,
+            };
         }
-        match self.solver.solve(&d.qp.linear_term(&dx)) {
-            Ok(s) if matches!(s.status, HostStatus::Solved | HostStatus::AlmostSolved) => {
-                let u: [f64; NU] = core::array::from_fn(|i| trim[i] + s.du[i]);
-                let active = (0..d.h.len()).any(|r| {
-                    let gu: f64 = (0..NU).map(|j| d.g[(r, j)] * u[j]).sum();
-                    gu >= d.h[r] - 1e-6 * (1.0 + d.h[r].abs())
-                });
-                Decision {
-                    u,
-                    raw: u,
-                    status: if active {
-                        Status::LIMITED
-                    } else {
+        let solve_now = self.tick.is_multiple_of(d.every.max(1));
+        self.tick += 1;
+        let mut iterations = 0;
+        if solve_now {
+            match self.solver.solve(&dx, x_ref) {
+                Ok(s) if matches!(s.status, HostStatus::Solved | HostStatus::AlmostSolved) => {
+                    self.correction = core::array::from_fn(|i| s.c[i]);
+                    iterations = s.iterations;
+                    self.status = if s.active.is_empty() {
                         Status::EMPTY
-                    },
-                    iterations: s.iterations,
+                    } else {
+                        Status::LIMITED
+                    };
+                }
+                _ => {
+                    // no plan: the LQR alone (projected below)
+                    self.correction = [0.0; NU];
+                    self.status = Status::FALLBACK;
                 }
             }
-            _ => fallback(Status::EMPTY),
+        }
+        let k = &d.blocked.k;
+        let raw: [f64; NU] = core::array::from_fn(|i| {
+            trim[i] + self.correction[i] - (0..NX).map(|j| k[(i, j)] * dx[j]).sum::<f64>()
+        });
+        let mut u = trim;
+        let outcome = self.limits.project(&raw, &trim, &mut u).outcome;
+        let mut status = self.status;
+        match outcome {
+            ProjectionOutcome::Inside => {}
+            ProjectionOutcome::Projected | ProjectionOutcome::IterationLimit => {
+                status |= Status::LIMITED
+            }
+            ProjectionOutcome::Failed => {
+                u = trim;
+                status |= Status::FALLBACK;
+            }
+        }
+        Decision {
+            u,
+            raw,
+            status,
+            iterations,
         }
     }
 }
@@ -250,17 +290,34 @@ pub fn build(kind: ControllerKind, d: &Design<'_>) -> Result<Box<dyn Controller>
     match kind {
         ControllerKind::HoverLqr | ControllerKind::ScheduledLqr => lqr(kind, d).map_err(err),
         ControllerKind::MpcAdmm | ControllerKind::MpcClarabel => {
-            let m = d
-                .mpc
-                .ok_or_else(|| err("the spec has no [mpc] section".to_string()))?;
             if kind == ControllerKind::MpcAdmm {
+                let m = d.mpc.ok_or_else(|| {
+                    err(if d.host_mpc.is_some() {
+                        MpcError::TargetSolver.to_string()
+                    } else {
+                        "the spec has no [mpc] section".to_string()
+                    })
+                })?;
                 let runner = m.runner().map_err(|e| err(e.to_string()))?;
                 let mem = runner.memory();
                 Ok(Box::new(Admm { runner, mem }))
             } else {
+                let m = d
+                    .host_mpc
+                    .ok_or_else(|| err("the spec has no [mpc] section".to_string()))?;
+                if m.h.len() > MAX_ROWS {
+                    return Err(err(format!(
+                        "{} actuator rows: the simulator's projection holds {MAX_ROWS}",
+                        m.h.len()
+                    )));
+                }
                 Ok(Box::new(Clarabel {
                     design: m.clone(),
-                    solver: HostSolver::new(&m.qp),
+                    solver: SoftSolver::new(&m.blocked),
+                    limits: padded_rows(&m.g, &m.h),
+                    tick: 0,
+                    correction: [0.0; NU],
+                    status: Status::EMPTY,
                 }))
             }
         }

@@ -44,11 +44,13 @@ mod ctx;
 pub mod mpc;
 mod raw;
 mod resolve;
+pub mod state_limits;
 pub mod units;
 
 use crate::model::{Linear, Model, TrimSpec};
 use faer::Mat;
 pub use mpc::{AdmmConfig, MpcConfig};
+pub use state_limits::StateLimits;
 use std::path::{Path, PathBuf};
 
 /// A spec error located in its file. `Display` is one line:

@@ -2,7 +2,9 @@
 //!
 //! ```toml
 //! [mpc]
-//! horizon = 10                        # stages N (1 to 100)
+//! horizon = 10                        # stages N (1 to 100) of one control tick,
+//! # blocks = [4, 4, 8, 16, 32, 64]    # or: ticks per stage (move blocks)
+//! # every = 4                         # ticks between solves (default blocks[0])
 //! point = { u = 0.0, theta = 0.0 }    # operating point, in the axes' units;
 //!                                     # default: the grid's centre node
 //! # Q = { diag = [...] }              # default: [weights] (same syntax and units)
@@ -23,6 +25,7 @@
 
 use super::ctx::Ctx;
 use super::raw::RawMpc;
+use super::state_limits::StateLimits;
 use super::Spec;
 use super::SpecError;
 use crate::spec::ModelSpec;
@@ -32,11 +35,23 @@ use toml::Spanned;
 /// Largest horizon accepted (the condensed Hessian grows as `(N nu)^2`).
 pub const MAX_HORIZON: usize = 100;
 
+/// Largest block accepted, in control ticks.
+pub const MAX_BLOCK: i64 = 100_000;
+
 /// The `[mpc]` section, validated, SI units.
 #[derive(Debug, Clone)]
 pub struct MpcConfig {
-    /// Horizon `N` (stages).
+    /// Horizon `N`: the number of move blocks (stages).
     pub horizon: usize,
+    /// Control ticks per block (`N` entries, each `>= 1`): the correction to
+    /// the LQR is held over a block (see `crate::design::mpc`).
+    pub blocks: Vec<usize>,
+    /// Control ticks between solves, `1 ..= blocks[0]` (default
+    /// `blocks[0]`); the ticks in between apply the LQR plus the first
+    /// block's correction.
+    pub every: usize,
+    /// Limits on the predicted states, if any.
+    pub state_limits: Option<StateLimits>,
     /// Scheduling values of the operating point, one per axis, SI.
     pub point: Vec<f64>,
     /// The grid node at the operating point, if it is one (flat index, last
@@ -115,7 +130,61 @@ pub(super) fn resolve(
     fu: &[f64],
 ) -> Result<MpcConfig, SpecError> {
     let m = raw.get_ref();
-    let horizon = positive_int(cx, "mpc.horizon", &m.horizon, 1, MAX_HORIZON as i64)? as usize;
+    let blocks: Vec<usize> = match (&m.horizon, &m.blocks) {
+        (Some(_), Some(b)) => {
+            return Err(cx.err(
+                b.span(),
+                "mpc: give either horizon (N blocks of one tick) or blocks, not both",
+            ))
+        }
+        (None, None) => {
+            return Err(cx.err(
+                raw.span(),
+                "[mpc] needs horizon = N (stages of one control tick) or blocks = [...]",
+            ))
+        }
+        (Some(h), None) => {
+            let n = positive_int(cx, "mpc.horizon", h, 1, MAX_HORIZON as i64)? as usize;
+            vec![1; n]
+        }
+        (None, Some(b)) => {
+            let v = b.get_ref();
+            if v.is_empty() || v.len() > MAX_HORIZON {
+                return Err(cx.err(
+                    b.span(),
+                    format!(
+                        "mpc.blocks has {} entries: must be 1 to {MAX_HORIZON}",
+                        v.len()
+                    ),
+                ));
+            }
+            if let Some((i, t)) = v
+                .iter()
+                .enumerate()
+                .find(|(_, t)| !(1..=MAX_BLOCK).contains(*t))
+            {
+                return Err(cx.err(
+                    b.span(),
+                    format!("mpc.blocks[{i}] = {t}: must be 1 to {MAX_BLOCK} control ticks"),
+                ));
+            }
+            v.iter().map(|t| *t as usize).collect()
+        }
+    };
+    let horizon = blocks.len();
+    let every = match &m.every {
+        None => blocks[0],
+        Some(e) => positive_int(cx, "mpc.every", e, 1, blocks[0] as i64)? as usize,
+    };
+    let state_limits = match &m.state_limits {
+        None => None,
+        Some(l) => Some(super::state_limits::resolve(
+            cx,
+            l,
+            &spec.states,
+            &spec.state_units,
+        )?),
+    };
     if spec.rate_hz.is_none() {
         return Err(cx.err(
             raw.span(),
@@ -305,6 +374,9 @@ pub(super) fn resolve(
     };
     Ok(MpcConfig {
         horizon,
+        blocks,
+        every,
+        state_limits,
         point,
         node,
         q,

@@ -114,7 +114,14 @@ pub(crate) struct RawOutput {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawMpc {
-    pub horizon: Spanned<i64>,
+    #[serde(default)]
+    pub horizon: Option<Spanned<i64>>,
+    #[serde(default)]
+    pub blocks: Option<Spanned<Vec<i64>>>,
+    #[serde(default)]
+    pub every: Option<Spanned<i64>>,
+    #[serde(default)]
+    pub state_limits: Option<Spanned<RawStateLimits>>,
     #[serde(default)]
     pub point: Option<Spanned<BTreeMap<String, Spanned<f64>>>>,
     #[serde(default, rename = "Q")]
@@ -144,4 +151,28 @@ pub(crate) struct RawAdmm {
     pub samples: Option<Spanned<i64>>,
     #[serde(default)]
     pub max_iterations: Option<Spanned<i64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawStateLimits {
+    #[serde(default)]
+    pub units: Option<Spanned<BTreeMap<String, Spanned<String>>>>,
+    #[serde(default, rename = "box")]
+    pub bounds: Option<Spanned<BTreeMap<String, Spanned<[f64; 2]>>>>,
+    #[serde(default)]
+    pub linear: Option<Vec<RawStateLinear>>,
+    #[serde(default)]
+    pub hard: Option<Spanned<bool>>,
+    #[serde(default)]
+    pub penalty: Option<Spanned<toml::Value>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawStateLinear {
+    pub states: Spanned<Vec<String>>,
+    #[serde(rename = "G")]
+    pub g: Rows,
+    pub h: Spanned<Vec<f64>>,
 }

@@ -44,9 +44,13 @@ pub mod admm;
 pub mod condense;
 pub mod host;
 pub mod json;
+pub mod predict;
+pub mod soft;
 pub mod tune;
 
-use crate::design::point::{design_point, Plant, PointError, PointRequest, Weights};
+use crate::design::point::{
+    design_point, OperatingPoint, Plant, PointError, PointRequest, Weights,
+};
 use crate::design::riccati::RiccatiSolution;
 use crate::limits::Limits;
 use crate::model::Model;
@@ -54,7 +58,9 @@ use crate::spec::{ModelSpec, MpcConfig, Precision, Spec};
 use admm::{runner, AdmmRunner, AdmmTables};
 use condense::{condense, CondensedQp, QpData};
 use faer::Mat;
-use host::{HostSolution, HostSolver};
+use host::{HostSolution, HostSolver, HostStatus};
+use predict::{blocked, BlockedData, BlockedQp};
+use soft::SoftSolver;
 use tune::{tune, TuneInput, Tuning};
 
 /// Why an MPC could not be built or solved. `Display` is one line.
@@ -90,6 +96,19 @@ pub enum MpcError {
     TrimInfeasible {
         /// Row of `G`.
         row: usize,
+    },
+    /// The target's solver cannot run this MPC yet.
+    #[error(
+        "the target's MPC solver handles input limits over one-tick stages only so far: a spec \
+         with [mpc.state_limits], mpc.blocks or mpc.every flies on the host (gainsched simulate, \
+         mpc-clarabel) and generates no MPC tables"
+    )]
+    TargetSolver,
+    /// The trim state violates a state limit.
+    #[error("the trim state at the MPC's operating point violates the state limit {row}")]
+    TrimExcluded {
+        /// The row's description, with its spec line.
+        row: String,
     },
     /// `H` (or the ADMM matrix) is not positive definite.
     #[error("the condensed Hessian H is not positive definite (is R > 0?)")]
@@ -171,6 +190,11 @@ pub struct MpcDesign {
     pub lqr: RiccatiSolution,
     /// The condensed QP.
     pub qp: CondensedQp,
+    /// The blocked QP in the corrections of the pre-stabilized loop, with
+    /// the state rows (see [`predict`]).
+    pub blocked: BlockedQp,
+    /// Control ticks between solves.
+    pub every: usize,
     /// The ADMM tables.
     pub admm: AdmmTables,
     /// How `rho` and the iteration count were chosen, and the errors.
@@ -226,14 +250,47 @@ impl MpcDesign {
     }
 }
 
-/// Builds the MPC of `spec` (its `[mpc]` section), with the horizon
-/// replaced by `horizon` when given: operating point, exact linearization,
-/// zero-order hold, DARE for the terminal weight, condensing, ADMM tuning.
-pub fn design(spec: &Spec, horizon: Option<usize>) -> Result<MpcDesign, MpcError> {
-    let cfg: &MpcConfig = spec.mpc.as_ref().ok_or_else(|| MpcError::NoSection {
-        file: spec.file.display().to_string(),
-    })?;
-    let horizon = horizon.unwrap_or(cfg.horizon);
+/// The host's MPC of a spec: the operating point and the blocked QP with
+/// its state rows, solved by Clarabel ([`soft::SoftSolver`]).
+#[derive(Debug, Clone)]
+pub struct HostMpc {
+    /// Operating point label.
+    pub label: String,
+    /// Trim state.
+    pub x_trim: Vec<f64>,
+    /// Trim input.
+    pub u_trim: Vec<f64>,
+    /// The control tick's `A_d` (deviations from the trim).
+    pub a_d: Mat<f64>,
+    /// The control tick's `B_d`.
+    pub b_d: Mat<f64>,
+    /// The LQR of the MPC's weights at the control rate: the loop the MPC
+    /// corrects, and what it reduces to without an active limit.
+    pub lqr: RiccatiSolution,
+    /// The QP.
+    pub blocked: BlockedQp,
+    /// Control ticks between solves.
+    pub every: usize,
+    /// Absolute actuator limits `G`.
+    pub g: Mat<f64>,
+    /// Absolute actuator limits `h`.
+    pub h: Vec<f64>,
+}
+
+impl HostMpc {
+    /// `true` when the target's ADMM solves this MPC: no state limits,
+    /// blocks of one tick, a solve every tick (the target's solver for
+    /// state rows and move blocks is not built yet).
+    pub fn target_ready(&self) -> bool {
+        self.blocked.state_h.is_empty()
+            && self.blocked.blocks.iter().all(|m| *m == 1)
+            && self.every == 1
+    }
+}
+
+/// The operating point of `cfg`: label, trim, exact linearization, ZOH and
+/// the LQR of the MPC's weights.
+fn operating_point(spec: &Spec, cfg: &MpcConfig) -> Result<(String, OperatingPoint), MpcError> {
     let label = spec.label(&cfg.point);
     let fail = |cause: MpcPointError| MpcError::Design {
         point: label.clone(),
@@ -275,6 +332,86 @@ pub fn design(spec: &Spec, horizon: Option<usize>) -> Result<MpcDesign, MpcError
         }
     }
     .map_err(|e| fail(e.into()))?;
+    Ok((label, op))
+}
+
+fn section(spec: &Spec) -> Result<&MpcConfig, MpcError> {
+    spec.mpc.as_ref().ok_or_else(|| MpcError::NoSection {
+        file: spec.file.display().to_string(),
+    })
+}
+
+/// The host's MPC of `spec` (its `[mpc]` section; `horizon` replaces the
+/// blocks by that many one-tick blocks solved every tick): operating point,
+/// LQR, blocked QP, and the automatic penalty of soft state rows.
+pub fn design_host(spec: &Spec, horizon: Option<usize>) -> Result<HostMpc, MpcError> {
+    let cfg = section(spec)?;
+    let (label, op) = operating_point(spec, cfg)?;
+    host_of(spec, cfg, horizon, label, &op)
+}
+
+fn host_of(
+    spec: &Spec,
+    cfg: &MpcConfig,
+    horizon: Option<usize>,
+    label: String,
+    op: &OperatingPoint,
+) -> Result<HostMpc, MpcError> {
+    let (blocks, every) = match horizon {
+        Some(n) => (vec![1; n], 1),
+        None => (cfg.blocks.clone(), cfg.every),
+    };
+    let c = &spec.constraints;
+    let mut data = BlockedData {
+        a: &op.design_a,
+        b: &op.design_b,
+        r: &cfg.r,
+        p: &op.lqr.p,
+        k: &op.lqr.k,
+        blocks: &blocks,
+        g: &c.g,
+        h: &c.h,
+        u_trim: &op.trim.u,
+        x_trim: &op.trim.x,
+        state_limits: cfg.state_limits.as_ref(),
+        penalty: 1.0,
+    };
+    let mut qp = blocked(&data)?;
+    if let Some(l) = cfg.state_limits.as_ref().filter(|l| !l.hard) {
+        data.penalty = match l.penalty {
+            Some(mu) => mu,
+            None => auto_penalty(&qp, &op.lqr, &op.trim.x, cfg.admm.samples)?,
+        };
+        qp = blocked(&data)?;
+    }
+    Ok(HostMpc {
+        label,
+        x_trim: op.trim.x.clone(),
+        u_trim: op.trim.u.clone(),
+        a_d: op.design_a.clone(),
+        b_d: op.design_b.clone(),
+        lqr: op.lqr.clone(),
+        blocked: qp,
+        every,
+        g: c.g.clone(),
+        h: c.h.clone(),
+    })
+}
+
+/// Builds the MPC of `spec` (its `[mpc]` section), with the horizon
+/// replaced by `horizon` when given: operating point, exact linearization,
+/// zero-order hold, DARE for the terminal weight, condensing, ADMM tuning.
+/// Specs with state limits or move blocks fail with
+/// [`MpcError::TargetSolver`]: they fly on the host only
+/// ([`design_host`]).
+pub fn design(spec: &Spec, horizon: Option<usize>) -> Result<MpcDesign, MpcError> {
+    let cfg = section(spec)?;
+    let (label, op) = operating_point(spec, cfg)?;
+    let host = host_of(spec, cfg, horizon, label.clone(), &op)?;
+    if !host.target_ready() {
+        return Err(MpcError::TargetSolver);
+    }
+    let horizon = host.blocked.horizon();
     let (x_trim, u_trim, a_d, b_d, lqr) = (op.trim.x, op.trim.u, op.design_a, op.design_b, op.lqr);
     let c = &spec.constraints;
     let qp = condense(
@@ -311,10 +448,51 @@ pub fn design(spec: &Spec, horizon: Option<usize>) -> Result<MpcDesign, MpcError
         b_d,
         lqr,
         qp,
+        blocked: host.blocked,
+        every: host.every,
         admm,
         tuning,
         precision: spec.precision,
         g: c.g.clone(),
         h: c.h.clone(),
     })
+}
+
+/// The margin of the automatic exact penalty over the largest multiplier
+/// seen on the sampled states.
+pub const PENALTY_MARGIN: f64 = 10.0;
+
+/// The automatic penalty `mu` of soft state rows: [`PENALTY_MARGIN`] times
+/// the largest multiplier of any row of the hard problem over the tuning
+/// samples (the states the solver is checked on), so that on every sampled
+/// state whose hard problem is feasible the soft solution is the hard one
+/// (the l1 penalty is exact for `mu` above the multipliers). The
+/// multipliers grow with the distance from the reference; states farther
+/// out than the samples may see a soft solution that violates a limit the
+/// hard problem could have held, by as little as `mu` makes worthwhile.
+fn auto_penalty(
+    hard: &BlockedQp,
+    lqr: &RiccatiSolution,
+    x_trim: &[f64],
+    samples: usize,
+) -> Result<f64, MpcError> {
+    let mut h = hard.clone();
+    h.hard = true;
+    let solver = SoftSolver::new(&h);
+    let states = predict::sample_states(hard, &lqr.p, samples, tune::TUNING_SEED);
+    let mut worst: f64 = 0.0;
+    for dx in &states {
+        let sol = solver.solve(dx, x_trim)?;
+        if sol.status == HostStatus::Solved {
+            let m = sol.multipliers.iter().fold(0.0f64, |a, v| a.max(*v));
+            worst = worst.max(m);
+        }
+    }
+    if worst > 0.0 && worst.is_finite() {
+        Ok(PENALTY_MARGIN * worst)
+    } else {
+        Err(MpcError::Tuning(
+            "no sampled state activates a limit: give mpc.state_limits.penalty".into(),
+        ))
+    }
 }
