@@ -7,16 +7,14 @@
 //! target/release/examples/mpc_timing EXPORT.json
 //! ```
 //!
-//! Rebuilds the MPC from the spec named in the file at its horizon, solves
-//! every instance cold (fresh workspace: the worst case a fixed iteration
-//! count has to cover), and prints one JSON object: per-solve nanoseconds
-//! (minimum over repeats per instance, the ADMM's in rounds over all
-//! instances; median, min and p95 over instances)
-//! for the ADMM and for Clarabel, and the ADMM's multiply-accumulate count.
-//! For the RoboFly dimensions (10 states, 3 inputs, 6 rows) the ADMM runs on
-//! exactly the fixed-size types a firmware uses.
+//! Rebuilds the MPC from the spec named in the file with its blocks, solves
+//! every instance (every solve starts cold: the worst case a fixed
+//! iteration count has to cover), and prints one JSON object: per-solve
+//! nanoseconds (minimum over repeats per instance, the ADMM's in rounds over
+//! all instances; median, min and p95 over instances) for the ADMM (the
+//! runtime's code in the table precision) and for Clarabel, and the ADMM's
+//! multiply-accumulate count.
 
-use gainsched_codegen::design::mpc::admm::{OwnedMpc, VecMemory};
 use gainsched_codegen::design::mpc::host::HostSolver;
 use gainsched_codegen::design::mpc::{self, MpcDesign};
 use gainsched_codegen::spec::Spec;
@@ -52,40 +50,29 @@ fn times_min(n: usize, mut f: impl FnMut(usize)) -> Vec<f64> {
 }
 
 fn admm_times(d: &MpcDesign, x0s: &[Vec<f64>]) -> Result<Vec<f64>, String> {
-    let (nx, nu, nc) = (d.qp.nx, d.qp.nu, d.qp.nc);
-    if (nx, nu, nc) == (10, 3, 6) {
-        let owned =
-            OwnedMpc::<f32, 10, 3, 6>::new(&d.qp, &d.admm, &d.x_trim, &d.u_trim, d.limits())
-                .map_err(|e| e.to_string())?;
-        let m = owned.mpc();
-        let xr: [f32; 10] = core::array::from_fn(|i| d.x_trim[i] as f32);
-        let xs: Vec<[f32; 10]> = x0s
-            .iter()
-            .map(|x0| core::array::from_fn(|i| x0[i] as f32))
-            .collect();
-        let mut mem = VecMemory::<f32>::new(d.qp.nv());
-        let mut u = [0.0f32; 3];
-        Ok(times_min(xs.len(), |i| {
-            mem.reset();
-            black_box(m.solve(black_box(&xs[i]), &xr, &mut mem, &mut u));
-        }))
-    } else {
-        let run = d.runner().map_err(|e| e.to_string())?;
-        let mut mem = run.memory();
-        Ok(times_min(x0s.len(), |i| {
-            mem.reset();
-            black_box(run.run(black_box(&x0s[i]), &d.x_trim, &mut mem, None));
-        }))
-    }
+    let run = d.runner().map_err(|e| e.to_string())?;
+    let mut mem = run.memory();
+    Ok(times_min(x0s.len(), |i| {
+        black_box(run.run(black_box(&x0s[i]), &d.x_trim, &mut mem, None));
+    }))
 }
 
 fn run(path: &Path) -> Result<Value, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let v: Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
     let spec_path = v["spec"].as_str().ok_or("export has no spec")?;
-    let horizon = v["horizon"].as_u64().ok_or("export has no horizon")? as usize;
+    let blocks: Vec<usize> = v["blocks"]
+        .as_array()
+        .ok_or("export has no blocks")?
+        .iter()
+        .map(|b| {
+            b.as_u64()
+                .map(|b| b as usize)
+                .ok_or("a block is not a count")
+        })
+        .collect::<Result<_, _>>()?;
     let spec = Spec::read(Path::new(spec_path)).map_err(|e| e.to_string())?;
-    let d = mpc::design(&spec, Some(horizon)).map_err(|e| e.to_string())?;
+    let d = mpc::design(&spec, Some(&blocks)).map_err(|e| e.to_string())?;
     let inst = v["instances"].as_array().ok_or("export has no instances")?;
     let vecs = |key: &str| -> Result<Vec<Vec<f64>>, String> {
         inst.iter()
@@ -97,28 +84,26 @@ fn run(path: &Path) -> Result<Value, String> {
             })
             .collect()
     };
-    let (x0s, qs) = (vecs("x0")?, vecs("q")?);
+    let (x0s, dx0s) = (vecs("x0")?, vecs("dx0")?);
     let admm = admm_times(&d, &x0s)?;
     let host = HostSolver::new(&d.qp);
-    let clarabel: Vec<f64> = qs
+    let clarabel: Vec<f64> = dx0s
         .iter()
-        .map(|q| {
+        .map(|dx| {
             let mut best = f64::INFINITY;
             for _ in 0..5 {
                 let t = Instant::now();
-                black_box(host.solve(black_box(q)).ok());
+                black_box(host.solve(black_box(dx), &d.x_trim).ok());
                 best = best.min(t.elapsed().as_nanos() as f64);
             }
             best
         })
         .collect();
-    let nv = d.qp.nv();
-    // Douglas-Rachford: M (2z - t^) per iteration over M's diagonal blocks
-    // (plus N stage projections, not multiply-adds), the two state gains
-    // once per solve
-    let per_iteration = d.admm.macs_per_iteration();
+    // per iteration: the splitting matrix, S~ and the stage rows twice
+    // (`AdmmTables::macs_per_iteration`); once per solve: the signals' T dx
+    let per_iteration = d.admm.macs_per_iteration(&d.qp);
     let iterations = d.tuning.iterations as usize;
-    let per_solve = iterations * per_iteration + 2 * nv * d.qp.nx;
+    let per_solve = iterations * per_iteration + d.qp.signal_x.nrows() * d.qp.nx;
     Ok(json!({
         "admm_ns": stats(admm),
         "clarabel_ns": stats(clarabel),

@@ -85,10 +85,10 @@ step "SciPy cross-check"
 bash tests/python/venv.sh
 target/py-venv/bin/python tests/python/check_scipy.py --bin $gainsched
 
-step "MPC: OSQP cross-check of exported QP instances (N = 10 and N = 20)"
-$gainsched mpc schedules/robofly-envelope.toml --export-qp target/mpc-qp-n10.json --samples 200
-$gainsched mpc schedules/robofly-envelope.toml --horizon 20 --export-qp target/mpc-qp-n20.json --samples 200
-target/py-venv/bin/python tests/python/check_osqp.py target/mpc-qp-n10.json target/mpc-qp-n20.json
+step "MPC: OSQP cross-check of exported QP instances (the spec's 7 blocks, and 9 blocks)"
+$gainsched mpc schedules/robofly-envelope.toml --export-qp target/mpc-qp-spec.json --samples 200
+$gainsched mpc schedules/robofly-envelope.toml --blocks 4,4,8,16,32,64,128,256,512 --export-qp target/mpc-qp-b9.json --samples 200
+target/py-venv/bin/python tests/python/check_osqp.py target/mpc-qp-spec.json target/mpc-qp-b9.json
 
 step "Cortex-M4F in QEMU: firmware results bit-identical to the host, footprint and instruction counts"
 bash tests/firmware/qemu.sh

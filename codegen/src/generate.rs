@@ -125,27 +125,15 @@ pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
     let mut report = report(spec, &grid, table_bytes);
     if let Some(d) = &mpc {
         let _ = writeln!(report, "{}", crate::emit::mpc::summary(d));
-        let sides: Vec<String> = d
-            .admm
-            .input_blocks
-            .iter()
-            .map(|b| {
-                let side = b * d.qp.horizon;
-                format!("{side} x {side}")
-            })
-            .collect();
         let _ = writeln!(
             report,
-            "MPC tables: {mpc_bytes} bytes (the {} x {} ADMM matrix as {} diagonal block{} of {}, \
-             {} multiply-adds per iteration, and two {} x {} gains)",
+            "MPC tables: {mpc_bytes} bytes ({} variables, {} rows; the {} x {} splitting matrix, \
+             {} multiply-adds per iteration)",
+            d.qp.nv(),
+            d.qp.nr(),
             d.qp.nv(),
             d.qp.nv(),
-            sides.len(),
-            if sides.len() == 1 { "" } else { "s" },
-            sides.join(", "),
-            d.admm.macs_per_iteration(),
-            d.qp.nv(),
-            d.qp.nx
+            d.admm.macs_per_iteration(&d.qp),
         );
     }
     let emission = start.elapsed();

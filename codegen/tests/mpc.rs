@@ -1,14 +1,17 @@
-//! The condensed MPC of the shipped envelope spec against the plain LQR and
-//! against Clarabel, the runtime's guarantees through the host runner, and
-//! typed errors for malformed problems and specs.
+//! The MPC of the shipped envelope spec (30 deg tilt limit, move blocks)
+//! against the plain LQR and against Clarabel, the runtime's guarantees
+//! through the host runner, and typed errors for malformed problems and
+//! specs.
 //!
 //! References: the LQR gain comes from our DARE (cross-checked against
-//! SciPy in `tests/python/check_scipy.py`); by Bellman's principle the MPC
-//! with the DARE solution as terminal cost and no active limit has exactly
-//! the LQR's first input. Clarabel (an interior-point method, independent of
-//! the ADMM) is the reference for constrained states.
+//! SciPy in `tests/python/check_scipy.py`); with the DARE solution as
+//! terminal cost and the LQR as the loop the MPC corrects, the MPC with no
+//! active limit has exactly the LQR's first input (the corrections are
+//! zero; `design::mpc::predict`). Clarabel (an interior-point method,
+//! independent of the ADMM) is the reference for limited states; the tilt
+//! is `acos(cos(phi) cos(theta))`, the cone the octagon is inscribed in.
 
-use gainsched_codegen::design::mpc::condense::{condense, QpData};
+use gainsched_codegen::design::mpc::predict::{blocked, sample_states, BlockedData, RowKind};
 use gainsched_codegen::design::mpc::{self, tune, MpcDesign, MpcError};
 use gainsched_codegen::spec::Spec;
 use gainsched_runtime::Status;
@@ -46,17 +49,42 @@ fn feasible(d: &MpcDesign, u: &[f64]) -> bool {
     })
 }
 
+/// The largest predicted tilt (deg) over the block ends of the plan `c`
+/// (corrections, `N nu`) from `dx` (reference: the trim): `acos(cos(phi)
+/// cos(theta))` of the predicted absolute angles.
+fn predicted_tilt(d: &MpcDesign, c: &[f64], dx: &[f64]) -> f64 {
+    let q = &d.qp;
+    let (phi, theta) = (6, 7);
+    let ny = q.ny();
+    let at = |state: usize| q.limited.iter().position(|&i| i == state).unwrap();
+    let (ip, it) = (at(phi), at(theta));
+    let signal = |r: usize| -> f64 {
+        (0..q.nv()).map(|j| q.signal_c[(r, j)] * c[j]).sum::<f64>()
+            + (0..q.nx).map(|j| q.signal_x[(r, j)] * dx[j]).sum::<f64>()
+    };
+    (0..q.horizon())
+        .map(|b| {
+            let p = d.x_trim[phi] + signal(b * ny + ip);
+            let t = d.x_trim[theta] + signal(b * ny + it);
+            (p.cos() * t.cos()).clamp(-1.0, 1.0).acos().to_degrees()
+        })
+        .fold(0.0, f64::max)
+}
+
 /// States whose whole Clarabel plan keeps 1 % of every row's slack (clearly
 /// inactive, so that no rounding can call a limit active).
 fn inactive_states(d: &MpcDesign, count: usize) -> Vec<Vec<f64>> {
-    let all = tune::sample_states(&d.qp, &d.lqr.k, &d.lqr.p, 8 * count, 11);
+    let all = sample_states(&d.qp, &d.lqr.p, 8 * count, 11);
+    let (a, e) = d.qp.rows();
+    let b = d.qp.bounds(&d.x_trim);
     let out: Vec<Vec<f64>> = all
         .into_iter()
         .filter(|dx| {
-            let du = d.host_solve(dx).unwrap().du;
-            (0..d.qp.nz()).all(|r| {
-                let cu: f64 = (0..d.qp.nv()).map(|c| d.qp.c[(r, c)] * du[c]).sum();
-                cu <= 0.99 * d.qp.upper[r]
+            let c = d.host_solve(dx).unwrap().c;
+            (0..d.qp.nr()).all(|r| {
+                let v: f64 = (0..d.qp.nv()).map(|j| a[(r, j)] * c[j]).sum::<f64>()
+                    + (0..d.qp.nx).map(|j| e[(r, j)] * dx[j]).sum::<f64>();
+                b[r] - v >= 0.01 * b[r]
             })
         })
         .take(count)
@@ -74,14 +102,14 @@ fn without_active_limits_clarabel_and_admm_give_the_lqr_input() {
     for dx in inactive_states(d, 40) {
         let lqr = d.lqr_input(&dx);
         let host = d.host_solve(&dx).unwrap();
-        let u0: Vec<f64> = (0..3).map(|j| d.u_trim[j] + host.du[j]).collect();
+        let u0 = d.first_input(&host);
         let x: Vec<f64> = d.x_trim.iter().zip(&dx).map(|(a, b)| a + b).collect();
         let mut mem = run.memory();
         let a = run.run(&x, &d.x_trim, &mut mem, None);
         assert!(
             !a.solve
                 .status
-                .intersects(Status::LIMITED | Status::FALLBACK),
+                .intersects(Status::LIMITED | Status::STATE_LIMITED | Status::FALLBACK),
             "{:?} at dx {dx:?}",
             a.solve.status
         );
@@ -93,37 +121,107 @@ fn without_active_limits_clarabel_and_admm_give_the_lqr_input() {
     assert!(worst_a <= 1e-4, "ADMM vs LQR: {worst_a:.3e} relative");
 }
 
-#[test]
-fn on_1000_random_states_admm_is_within_the_recorded_tolerance_and_feasible() {
-    let (_, d) = envelope();
-    // a seed the tuning never saw
-    let states = tune::sample_states(&d.qp, &d.lqr.k, &d.lqr.p, 1000, 2026);
-    let refs = tune::references(&d.qp, &d.u_trim, &states).unwrap();
-    let run = d.runner().unwrap();
-    let mut worst: f64 = 0.0;
-    let mut saturating = 0;
-    for (dx, (u_ref, active)) in states.iter().zip(&refs) {
-        let x: Vec<f64> = d.x_trim.iter().zip(dx).map(|(a, b)| a + b).collect();
-        let mut mem = run.memory();
-        let a = run.run(&x, &d.x_trim, &mut mem, None);
-        assert!(feasible(d, &a.u0), "ADMM input {:?} violates a limit", a.u0);
-        assert!(
-            feasible(d, u_ref),
-            "Clarabel input {u_ref:?} violates a limit"
+/// What the ADMM does on 1,000 fresh states of the tuning's kind (a seed
+/// the tuning never saw): worst first-input error against Clarabel, how
+/// many are beyond the recorded tolerance, how many have an active state
+/// limit, the worst excess of the plan's predicted tilt violation over
+/// Clarabel's (deg). Asserts on the way that every input satisfies the
+/// actuator limits with an ok status.
+struct Fresh {
+    worst: f64,
+    beyond: usize,
+    state_active: usize,
+    worst_tilt: f64,
+}
+
+fn fresh_states() -> &'static Fresh {
+    static F: OnceLock<Fresh> = OnceLock::new();
+    F.get_or_init(|| {
+        let (_, d) = envelope();
+        let inp = tune::TuneInput {
+            qp: &d.qp,
+            p: &d.lqr.p,
+            x_trim: &d.x_trim,
+            u_trim: &d.u_trim,
+            limits: d.limits(),
+            precision: d.precision,
+        };
+        let (refs, excluded) = tune::samples(&inp, 1000, d.tuning.tolerance, 2026).unwrap();
+        assert_eq!(refs.len(), 1000);
+        let run = d.runner().unwrap();
+        let mut f = Fresh {
+            worst: 0.0,
+            beyond: 0,
+            state_active: 0,
+            worst_tilt: 0.0,
+        };
+        for r in &refs {
+            let x: Vec<f64> = d.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
+            let mut mem = run.memory();
+            let a = run.run(&x, &d.x_trim, &mut mem, None);
+            assert!(feasible(d, &a.u0), "ADMM input {:?} violates a limit", a.u0);
+            assert!(a.solve.status.is_ok(), "{:?}", a.solve.status);
+            let e = diff(&a.u0, &r.u0);
+            f.worst = f.worst.max(e);
+            f.beyond += usize::from(e > d.tuning.tolerance);
+            f.state_active += usize::from(r.state_active);
+            let host = d.host_solve(&r.dx).unwrap();
+            let plan: Vec<f64> = a.plan.concat();
+            let violation = |c: &[f64]| (predicted_tilt(d, c, &r.dx) - 30.0).max(0.0);
+            f.worst_tilt = f.worst_tilt.max(violation(&plan) - violation(&host.c));
+        }
+        eprintln!(
+            "1000 fresh states ({excluded} candidates left out): {} with an active state limit, \
+             worst ADMM error {:.3e} V, {} beyond the tolerance {:.3e} V, worst excess tilt \
+             {:.3} deg",
+            f.state_active, f.worst, f.beyond, d.tuning.tolerance, f.worst_tilt
         );
-        assert!(a.solve.status.is_ok(), "{:?}", a.solve.status);
-        worst = worst.max(diff(&a.u0, u_ref));
-        saturating += usize::from(!feasible(d, &d.lqr_input(dx)) && *active);
-    }
-    eprintln!("1000 states: {saturating} saturating, worst ADMM error {worst:.3e} V");
+        f
+    })
+}
+
+/// On 1,000 fresh states, at least 30 % with an active state limit: the
+/// ADMM's input satisfies the actuator limits (asserted in
+/// [`fresh_states`]) and its plan's worst predicted tilt exceeds
+/// Clarabel's by at most 0.5 deg (the issue's criteria). The states from
+/// which no plan holds the limits (left out of the tuning) still get a
+/// feasible, finite input.
+#[test]
+fn on_1000_fresh_states_admm_keeps_the_limits_and_the_tilt() {
+    let (_, d) = envelope();
+    let f = fresh_states();
     assert!(
-        saturating >= 300,
-        "only {saturating} of 1000 states saturate the LQR input"
+        f.state_active >= 300,
+        "only {} with an active state limit",
+        f.state_active
     );
     assert!(
-        worst <= d.tuning.tolerance,
-        "worst ADMM error {worst:.3e} V above the recorded tolerance {:.3e} V",
-        d.tuning.tolerance
+        f.worst_tilt <= 0.5,
+        "predicted tilt {} deg beyond Clarabel's",
+        f.worst_tilt
+    );
+    let run = d.runner().unwrap();
+    for dx in &sample_states(&d.qp, &d.lqr.p, 200, 77) {
+        let x: Vec<f64> = d.x_trim.iter().zip(dx).map(|(a, b)| a + b).collect();
+        let a = run.run(&x, &d.x_trim, &mut run.memory(), None);
+        assert!(feasible(d, &a.u0) && a.u0.iter().all(|v| v.is_finite()));
+    }
+}
+
+/// The issue's accuracy criterion on the same states: every first input
+/// within the recorded tolerance of Clarabel's. Before the polish, 1 of the
+/// 1000 (body rates of 77 and 19 rad/s, 12 active rows of 21 variables) was
+/// 2.4 V off after 124 iterations.
+#[test]
+fn on_1000_fresh_states_admm_is_within_the_recorded_tolerance() {
+    let (_, d) = envelope();
+    let f = fresh_states();
+    assert!(
+        f.beyond == 0,
+        "{} states beyond the recorded tolerance {:.3e} V (worst {:.3e} V)",
+        f.beyond,
+        d.tuning.tolerance,
+        f.worst
     );
 }
 
@@ -133,15 +231,13 @@ fn warm_start_follows_a_closed_loop_and_keeps_the_limits() {
     let run = d.runner().unwrap();
     let mut mem = run.memory();
     // a saturating state, then the plant moving along the MPC's prediction
-    let dx0 = tune::sample_states(&d.qp, &d.lqr.k, &d.lqr.p, 16, 5)
-        .pop()
-        .unwrap();
+    let dx0 = sample_states(&d.qp, &d.lqr.p, 16, 5).pop().unwrap();
     let mut dx = dx0.clone();
     for _ in 0..20 {
         let x: Vec<f64> = d.x_trim.iter().zip(&dx).map(|(a, b)| a + b).collect();
         let a = run.run(&x, &d.x_trim, &mut mem, None);
         let host = d.host_solve(&dx).unwrap();
-        let u_ref: Vec<f64> = (0..3).map(|j| d.u_trim[j] + host.du[j]).collect();
+        let u_ref = d.first_input(&host);
         assert!(feasible(d, &a.u0));
         assert!(diff(&a.u0, &u_ref) <= d.tuning.tolerance);
         let du: Vec<f64> = a.u0.iter().zip(&d.u_trim).map(|(u, t)| u - t).collect();
@@ -195,60 +291,70 @@ fn tables_are_bit_identical_for_any_thread_count() {
             .collect()
     };
     assert_eq!(bits(&one.admm.kkt_inverse), bits(&d.admm.kkt_inverse));
-    assert_eq!(bits(&one.admm.state_gain), bits(&d.admm.state_gain));
+    assert_eq!(bits(&one.admm.signal_gain), bits(&d.admm.signal_gain));
+    assert_eq!(bits(&one.qp.signal_x), bits(&d.qp.signal_x));
+    assert_eq!(one.qp.penalty.to_bits(), d.qp.penalty.to_bits());
     assert_eq!(one.tuning, d.tuning);
 }
 
 #[test]
 fn malformed_problems_get_typed_errors_naming_the_matrix() {
-    let (_, d) = envelope();
-    let q = faer::Mat::<f64>::identity(10, 10);
+    let (s, d) = envelope();
     let r = faer::Mat::<f64>::identity(3, 3);
-    let base = QpData {
+    let limits = s.mpc.as_ref().unwrap().state_limits.as_ref();
+    let blocks = [8, 8, 16];
+    let base = BlockedData {
         a: &d.a_d,
         b: &d.b_d,
-        q: &q,
         r: &r,
         p: &d.lqr.p,
+        k: &d.lqr.k,
+        blocks: &blocks,
         g: &d.g,
         h: &d.h,
         u_trim: &d.u_trim,
+        x_trim: &d.x_trim,
+        state_limits: limits,
+        penalty: 1.0,
     };
     let short = faer::Mat::<f64>::identity(9, 9);
-    let e = condense(&QpData { q: &short, ..base }, 10).unwrap_err();
-    assert!(matches!(e, MpcError::Shape { matrix: "Q", .. }), "{e}");
+    let e = blocked(&BlockedData { p: &short, ..base }).unwrap_err();
+    assert!(matches!(e, MpcError::Shape { matrix: "P", .. }), "{e}");
     let mut nan = d.b_d.clone();
     nan[(2, 0)] = f64::NAN;
-    let e = condense(&QpData { b: &nan, ..base }, 10).unwrap_err();
+    let e = blocked(&BlockedData { b: &nan, ..base }).unwrap_err();
     assert_eq!(e, MpcError::NonFinite { matrix: "B_d" });
-    // no input weight and no state weight: H = 0
-    let (zr, zq) = (
-        faer::Mat::<f64>::zeros(3, 3),
-        faer::Mat::<f64>::zeros(10, 10),
-    );
-    let e = condense(
-        &QpData {
-            r: &zr,
-            q: &zq,
-            p: &zq,
-            ..base
-        },
-        10,
-    )
-    .unwrap_err();
-    assert_eq!(e, MpcError::NotPositiveDefinite);
     let outside = [300.0, 0.0, 0.0];
-    let e = condense(
-        &QpData {
-            u_trim: &outside,
-            ..base
-        },
-        10,
-    )
+    let e = blocked(&BlockedData {
+        u_trim: &outside,
+        ..base
+    })
     .unwrap_err();
     assert!(matches!(e, MpcError::TrimInfeasible { .. }), "{e}");
-    assert_eq!(condense(&base, 0).unwrap_err(), MpcError::Horizon);
-    assert!(condense(&base, 10).is_ok());
+    let tilted: Vec<f64> = d
+        .x_trim
+        .iter()
+        .enumerate()
+        .map(|(i, v)| if i == 7 { 0.6 } else { *v })
+        .collect();
+    let e = blocked(&BlockedData {
+        x_trim: &tilted,
+        ..base
+    })
+    .unwrap_err();
+    assert!(matches!(e, MpcError::TrimExcluded { .. }), "{e}");
+    assert!(e.to_string().contains("(line "), "{e}");
+    for bad in [&[][..], &[4, 0, 8][..]] {
+        let e = blocked(&BlockedData {
+            blocks: bad,
+            ..base
+        })
+        .unwrap_err();
+        assert_eq!(e, MpcError::Horizon);
+    }
+    let q = blocked(&base).unwrap();
+    assert_eq!((q.nv(), q.nr()), (9, 3 * 14));
+    assert!((0..q.nr()).filter(|&r| q.kind(r) == RowKind::State).count() == 24);
 }
 
 /// The envelope spec with its `[mpc]` section replaced by `extra`.
@@ -275,15 +381,12 @@ fn bad_mpc_sections_name_file_line_and_column() {
     assert!(e.contains("mpc.admm.rho"), "{e}");
     let e = spec_error("[mpc]\nhorizon = 10\n[mpc.admm]\nalpha = 2.5");
     assert!(e.contains("mpc.admm.alpha"), "{e}");
-    let e = spec_error("[mpc]\nhorizon = 10\n[mpc.admm]\nmomentum = 1.0");
+    let e = spec_error("[mpc]\nhorizon = 10\n[mpc.admm]\nsigma = 0");
+    assert!(e.contains("mpc.admm.sigma = 0: must be > 0"), "{e}");
+    let e = spec_error("[mpc]\nhorizon = 10\n[mpc.admm]\nmomentum = 0.1");
     assert!(
-        e.contains("mpc.admm.momentum = 1: must be in [0, 1)"),
-        "{e}"
-    );
-    let e = spec_error("[mpc]\nhorizon = 10\n[mpc.admm]\nsigma = 1e-6");
-    assert!(
-        e.contains("sigma"),
-        "the former proximal weight is an unknown key: {e}"
+        e.contains("unknown field `momentum`"),
+        "the former momentum is an unknown key: {e}"
     );
     let e = spec_error("[mpc]\nhorizon = 10\npoint = { w = 1.0 }");
     assert!(e.contains("not a scheduling variable"), "{e}");
@@ -296,95 +399,12 @@ fn bad_mpc_sections_name_file_line_and_column() {
 #[test]
 fn an_unreachable_tolerance_is_an_error_not_a_silent_table() {
     let text = std::fs::read_to_string(schedules().join("robofly-envelope.toml")).unwrap();
-    let text = text.replace(
-        "tolerance = 0.05",
-        "tolerance = 1e-9\nmax_iterations = 5\nsamples = 20",
-    );
-    assert!(text.contains("tolerance = 1e-9"));
+    let text = text
+        .replace("tolerance = 0.25", "tolerance = 1e-9\nsamples = 20")
+        .replace("max_iterations = 200", "max_iterations = 5");
+    assert!(text.contains("tolerance = 1e-9") && text.contains("max_iterations = 5"));
     let s = Spec::parse(Path::new("tight.toml"), &text).unwrap();
     let e = mpc::design(&s, None).unwrap_err();
     assert!(matches!(e, MpcError::Tuning(_)), "{e}");
     assert!(e.to_string().contains("max_iterations = 5"), "{e}");
-}
-
-/// The envelope's limits (`A >= 0`, `A ± dA ± Vo <= 250`, `A <= 250`) are
-/// recognized as lower bounds plus one coupled row, so the target projects
-/// each stage in closed form; limits without that structure are not (and
-/// use the exact active-set projection). Reference: the structure of
-/// MODEL.md's limits; the closed form itself is checked against the
-/// active-set projection inside `recognize_coupled` and in the runtime.
-#[test]
-fn the_envelope_limits_have_the_closed_form_projection() {
-    use gainsched_codegen::limits::recognize_coupled;
-    let (_, d) = envelope();
-    let c = d.admm.coupled.as_ref().expect("recognized");
-    assert_eq!(
-        c.reflected,
-        [false, true, true],
-        "A linear, dA and Vo reflected"
-    );
-    assert_eq!(c.pieces.len(), 7);
-    // a polytope that is not of the form (the generic rows of the runtime's
-    // coupled test QP), and a box
-    let generic = faer::Mat::from_fn(4, 2, |i, j| {
-        [[1.0, 1.0], [1.0, -1.0], [-1.0, 0.3], [-0.2, -1.0]][i][j]
-    });
-    assert_eq!(recognize_coupled(&generic, &[2.0, 2.0, 1.5, 1.8]), None);
-    let boxes = faer::Mat::from_fn(4, 2, |i, j| {
-        [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]][i][j]
-    });
-    assert_eq!(recognize_coupled(&boxes, &[1.0; 4]), None);
-    // the same diamond with one row's bound changed is no longer symmetric
-    let rows = &d.admm.stage_rows;
-    let mut bounds = d.admm.stage_bounds.clone();
-    assert!(recognize_coupled(rows, &bounds).is_some());
-    bounds[3] *= 0.9;
-    assert_eq!(recognize_coupled(rows, &bounds), None);
-}
-
-/// At the envelope's MPC point (hover) `M` does not couple the three
-/// inputs, so the runtime multiplies three `N x N` blocks. Reference: the
-/// full stage-major `M` of the design; the blocks must hold exactly its
-/// entries (input-major), every entry left out must be an exact zero, and a
-/// coupled matrix must stay one block.
-#[test]
-fn the_kkt_inverse_splits_into_exact_input_blocks() {
-    use gainsched_codegen::design::mpc::admm::input_blocks;
-    let (_, d) = envelope();
-    let t = &d.admm;
-    let (nu, n) = (d.qp.nu, d.qp.horizon);
-    assert_eq!(t.input_blocks, [1, 1, 1]);
-    assert_eq!(t.macs_per_iteration(), 3 * n * n);
-    let blocks = t.kkt_blocks();
-    assert_eq!(blocks.len(), 3 * n * n);
-    let mut zeros = 0;
-    for r in 0..d.qp.nv() {
-        for c in 0..d.qp.nv() {
-            let ((kr, jr), (kc, jc)) = ((r / nu, r % nu), (c / nu, c % nu));
-            let m = t.kkt_inverse[(r, c)];
-            if jr == jc {
-                // block jr (side n), row kr in the panel of four rows that
-                // starts at 4 (kr / 4), stored column by column
-                let (p0, q) = (4 * (kr / 4), kr % 4);
-                let rows = 4.min(n - p0);
-                let at = jr * n * n + p0 * n + kc * rows + q;
-                assert_eq!(blocks[at].to_bits(), m.to_bits(), "({r}, {c})");
-            } else {
-                assert_eq!(m, 0.0, "M({r}, {c}) couples inputs {jr} and {jc}");
-                zeros += 1;
-            }
-        }
-    }
-    assert_eq!(zeros, 6 * n * n);
-    // the gains' rows in input-major order
-    let rows = t.input_major_rows(&t.state_gain);
-    assert_eq!(rows[(2 * n + 3, 5)], t.state_gain[(3 * nu + 2, 5)]);
-    // one coupling entry (either side) merges the inputs it joins, and
-    // blocks stay consecutive: coupling inputs 0 and 2 makes one block
-    let mut m = t.kkt_inverse.clone();
-    m[(nu + 1, 2 * nu + 2)] = 1e-300;
-    assert_eq!(input_blocks(&m, nu), [1, 2]);
-    let mut m = t.kkt_inverse.clone();
-    m[(2, 4 * nu)] = -1.0;
-    assert_eq!(input_blocks(&m, nu), [3]);
 }

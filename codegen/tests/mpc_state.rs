@@ -7,10 +7,10 @@
 //! hard QP solved by Clarabel (exactness of the penalty), and the closed
 //! form `cos(phi) cos(theta) = cos(30 deg)` of the tilt cone.
 
+use gainsched_codegen::design::mpc::host::HostSolver;
 use gainsched_codegen::design::mpc::host::HostStatus;
 use gainsched_codegen::design::mpc::predict::{sample_states, RowKind};
-use gainsched_codegen::design::mpc::soft::SoftSolver;
-use gainsched_codegen::design::mpc::{design, design_host, HostMpc, MpcError};
+use gainsched_codegen::design::mpc::{design, MpcDesign, MpcError};
 use gainsched_codegen::spec::Spec;
 use std::path::{Path, PathBuf};
 
@@ -35,18 +35,23 @@ fn envelope_with(mpc: &str) -> Result<Spec, String> {
     Spec::parse(&envelope_path(), &text).map_err(|e| e.to_string())
 }
 
-fn tilt_mpc(blocks: &str) -> HostMpc {
-    let spec = envelope_with(&format!("[mpc]\nblocks = {blocks}\n{TILT}")).unwrap();
-    design_host(&spec, None).unwrap()
+/// The design with a tilt limit over `blocks`; the target's tuning is
+/// cheapened (fewer samples, a loose tolerance): these tests check the QP
+/// and Clarabel.
+fn tilt_mpc(blocks: &str) -> MpcDesign {
+    let spec = envelope_with(&format!("[mpc]\nblocks = {blocks}\n{TILT}{CHEAP}")).unwrap();
+    design(&spec, None).unwrap()
 }
+
+const CHEAP: &str = "[mpc.admm]\nsamples = 10\ntolerance = 1e3\nstate_tolerance = 1e3\n";
 
 /// The cost `sum x'Qx + du'R du + x_T'P x_T` and the signals, by stepping
 /// the linear model tick by tick with `du = -K x + c_j`.
 #[test]
 fn the_blocked_cost_and_signals_are_the_tick_by_tick_ones() {
-    let spec = envelope_with(&format!("[mpc]\nblocks = [1, 3, 4, 9]\n{TILT}")).unwrap();
-    let host = design_host(&spec, None).unwrap();
-    let qp = &host.blocked;
+    let spec = envelope_with(&format!("[mpc]\nblocks = [1, 3, 4, 9]\n{TILT}{CHEAP}")).unwrap();
+    let host = design(&spec, None).unwrap();
+    let qp = &host.qp;
     let cfg = spec.mpc.as_ref().unwrap();
     let (a, b) = (&host.a_d, &host.b_d);
     let (nx, nu, nv) = (qp.nx, qp.nu, qp.nv());
@@ -126,8 +131,8 @@ fn the_blocked_cost_and_signals_are_the_tick_by_tick_ones() {
 #[test]
 fn without_an_active_limit_the_first_input_is_the_lqr_one() {
     let host = tilt_mpc("[4, 8, 16, 32, 64, 128, 256]");
-    let qp = &host.blocked;
-    let solver = SoftSolver::new(qp);
+    let qp = &host.qp;
+    let solver = HostSolver::new(qp);
     let states = sample_states(qp, &host.lqr.p, 64, 11);
     let mut checked = 0;
     for dx in &states {
@@ -171,13 +176,13 @@ fn without_an_active_limit_the_first_input_is_the_lqr_one() {
 #[test]
 fn the_soft_solution_is_the_hard_one_where_that_is_feasible() {
     let host = tilt_mpc("[4, 8, 16, 32, 64]");
-    let soft = &host.blocked;
+    let soft = &host.qp;
     assert!(!soft.hard && soft.penalty > 0.0);
     let mut hard = soft.clone();
     hard.hard = true;
-    let (s_solver, h_solver) = (SoftSolver::new(soft), SoftSolver::new(&hard));
+    let (s_solver, h_solver) = (HostSolver::new(soft), HostSolver::new(&hard));
     let states = sample_states(soft, &host.lqr.p, 80, 5);
-    let mut state_active = 0;
+    let (mut state_active, mut beyond) = (0, 0);
     for dx in &states {
         let h = h_solver.solve(dx, &host.x_trim).unwrap();
         let s = s_solver.solve(dx, &host.x_trim).unwrap();
@@ -185,7 +190,11 @@ fn the_soft_solution_is_the_hard_one_where_that_is_feasible() {
             s.status,
             HostStatus::Solved | HostStatus::AlmostSolved
         ));
-        if h.status != HostStatus::Solved {
+        // the exact penalty's theorem: equal where the hard problem is
+        // feasible and its multipliers are below the penalty
+        let biggest = h.multipliers.iter().fold(0.0f64, |m, v| m.max(*v));
+        if h.status != HostStatus::Solved || biggest >= soft.penalty {
+            beyond += usize::from(h.status == HostStatus::Solved);
             continue;
         }
         if h.active.iter().any(|&r| soft.kind(r) == RowKind::State) {
@@ -206,6 +215,7 @@ fn the_soft_solution_is_the_hard_one_where_that_is_feasible() {
         state_active >= 10,
         "only {state_active} samples with an active state row"
     );
+    eprintln!("{beyond} feasible samples with a multiplier above the penalty (not compared)");
 }
 
 /// The octagon's vertices (intersections of consecutive rows) lie on the
@@ -271,16 +281,8 @@ fn spec_errors_are_located() {
 fn a_limit_that_excludes_the_trim_is_an_error() {
     let mpc = "[mpc]\nhorizon = 4\n[mpc.state_limits]\nunits = { theta = \"deg\" }\nbox = { theta = [1, 5] }\n";
     let spec = envelope_with(mpc).unwrap();
-    let e = design_host(&spec, None).unwrap_err();
+    let e = design(&spec, None).unwrap_err();
     assert!(matches!(e, MpcError::TrimExcluded { .. }), "{e:?}");
     let msg = e.to_string();
     assert!(msg.contains("theta >= 1 deg (line"), "{msg}");
-}
-
-/// The target's solver does not take state rows yet: the design says so
-/// instead of ignoring them.
-#[test]
-fn the_target_design_refuses_what_it_cannot_solve() {
-    let spec = envelope_with(&format!("[mpc]\nhorizon = 4\n{TILT}")).unwrap();
-    assert!(matches!(design(&spec, None), Err(MpcError::TargetSolver)));
 }

@@ -1,12 +1,8 @@
-//! The state-limited MPC flown on the nonlinear plant (host solver,
-//! Clarabel): the 1 m step where the LQR flips, the same step along a
+//! The state-limited MPC of the shipped envelope spec flown on the
+//! nonlinear plant, by the target's ADMM (f32, the runtime's code) and by
+//! Clarabel: the 1 m step where the LQR flips, the same step along a
 //! diagonal, and hover, where no limit is active and the MPC must fly
 //! exactly like the LQR it corrects.
-//!
-//! The spec is the shipped envelope with its `[mpc]` section replaced by a
-//! 30 deg tilt limit (an octagon inscribed in the cone, as in
-//! `mpc_state.rs`) over move blocks of 4 to 256 ticks (508 ms), solved at
-//! 250 Hz.
 
 use gainsched_codegen::sim::flight::Flight;
 use gainsched_codegen::sim::plant::idx;
@@ -16,26 +12,16 @@ use gainsched_codegen::spec::Spec;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use ControllerKind::{HoverLqr, MpcAdmm, MpcClarabel};
+
 fn schedules() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../schedules")
 }
 
-const MPC: &str = r#"[mpc]
-blocks = [4, 8, 16, 32, 64, 128, 256]
-every = 4
-
-[mpc.state_limits]
-units = { phi = "deg", theta = "deg" }
-linear = [{ states = ["phi", "theta"], G = [[0.929354, 0.369189], [0.369189, 0.929354], [-0.369189, 0.929354], [-0.929354, 0.369189], [-0.929354, -0.369189], [-0.369189, -0.929354], [0.369189, -0.929354], [0.929354, -0.369189]], h = [27.88, 27.88, 27.88, 27.88, 27.88, 27.88, 27.88, 27.88] }]
-"#;
-
 fn simulation() -> &'static Simulation {
     static SIM: OnceLock<Simulation> = OnceLock::new();
     SIM.get_or_init(|| {
-        let path = schedules().join("robofly-envelope.toml");
-        let text = std::fs::read_to_string(&path).unwrap();
-        let at = text.find("[mpc]").unwrap();
-        let spec = Spec::parse(&path, &format!("{}{MPC}", &text[..at])).unwrap();
+        let spec = Spec::read(&schedules().join("robofly-envelope.toml")).unwrap();
         Simulation::new(spec, None).unwrap_or_else(|e| panic!("{e}"))
     })
 }
@@ -108,23 +94,25 @@ fn the_diagonal_step_stays_within_the_tilt_limit() {
 }
 
 /// Hover: no limit is active, so the MPC's corrections are zero and it
-/// flies the hover LQR's trajectory (the runtime's f32 law there, f64
-/// here): at most 1e-5 m apart.
+/// flies the hover LQR's trajectory (the runtime's f32 law; the ADMM in
+/// f32, Clarabel in f64): at most 1e-5 m apart.
 #[test]
 fn without_an_active_limit_the_mpc_flies_like_the_lqr() {
     let s = scenario("hover");
-    let mpc = fly(&s, ControllerKind::MpcClarabel);
-    let lqr = fly(&s, ControllerKind::HoverLqr);
-    assert_eq!(mpc.records.len(), lqr.records.len());
-    let worst = mpc
-        .records
-        .iter()
-        .zip(&lqr.records)
-        .map(|(a, b)| {
-            [idx::X, idx::Y, idx::Z]
-                .iter()
-                .fold(0.0f64, |m, &i| m.max((a.x[i] - b.x[i]).abs()))
-        })
-        .fold(0.0f64, f64::max);
-    assert!(worst <= 1e-5, "positions {worst} m apart");
+    let lqr = fly(&s, HoverLqr);
+    for k in [MpcAdmm, MpcClarabel] {
+        let mpc = fly(&s, k);
+        assert_eq!(mpc.records.len(), lqr.records.len());
+        let worst = mpc
+            .records
+            .iter()
+            .zip(&lqr.records)
+            .map(|(a, b)| {
+                [idx::X, idx::Y, idx::Z]
+                    .iter()
+                    .fold(0.0f64, |m, &i| m.max((a.x[i] - b.x[i]).abs()))
+            })
+            .fold(0.0f64, f64::max);
+        assert!(worst <= 1e-5, "{}: positions {worst} m apart", k.name());
+    }
 }

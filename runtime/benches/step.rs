@@ -53,28 +53,42 @@ fn bench(c: &mut Criterion) {
             black_box(sched.lookup(&s, &mut k, &mut xt, &mut ut))
         })
     });
-    // The MPC (N = 10), cold: a 1 cm offset (no limit active) and the
-    // firmware's `saturate-high` state (w = -150 m/s, phi = 2 rad).
+    // The MPC (MPC_HORIZON move blocks, MPC_NV variables, MPC_NR rows),
+    // cold: a 1 cm offset (no limit active) and the firmware's
+    // `saturate-high` state (w = -150 m/s, phi = 2 rad). Between solves
+    // (every MPC_EVERY ticks) the firmware runs `apply`: the LQR plus the
+    // plan's first correction.
     let mpc = &envelope::MPC;
+    let x_ref = envelope::MPC_X_TRIM;
     for (name, dx) in [
         ("mpc_cold_inside", [(1, 0.01)]),
         ("mpc_cold_saturated", [(5, -150.0)]),
     ] {
-        let mut xm = mpc.x_trim;
+        let mut xm = envelope::MPC_X_TRIM;
         for (i, d) in dx {
             xm[i] += d;
         }
         if name.ends_with("saturated") {
             xm[6] = 2.0;
         }
-        let x_ref = mpc.x_trim;
         let mut ws = envelope::MpcWorkspace::new();
+        let r = mpc.solve(&xm, &x_ref, &mut ws, &mut u);
+        assert!(
+            !r.status.contains(gainsched_runtime::Status::INVALID_TABLE),
+            "{r:?}"
+        );
         g.bench_function(name, |b| {
             b.iter(|| {
                 ws.reset();
                 black_box(mpc.solve(black_box(&xm), &x_ref, &mut ws, &mut u))
             })
         });
+        if name.ends_with("inside") {
+            mpc.solve(&xm, &x_ref, &mut ws, &mut u);
+            g.bench_function("mpc_apply_inside", |b| {
+                b.iter(|| black_box(mpc.apply(black_box(&xm), &x_ref, &mut ws, &mut u)))
+            });
+        }
     }
     g.finish();
 }

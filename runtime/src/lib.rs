@@ -14,10 +14,10 @@
 //!   RoboFly's are), else, and as the fallback, by
 //!   [`InputConstraints::project`] (a dual active-set method, with a bounded
 //!   primal active-set method as its certified fallback);
-//! - [`Mpc::solve`]: the condensed MPC with input limits, by a
-//!   Douglas-Rachford (ADMM) splitting with a fixed iteration count over
-//!   generator-made tables, warm-started, its first input projected onto
-//!   the limits;
+//! - [`Mpc::solve`]: the MPC with actuator and (soft or hard) state limits,
+//!   as corrections to the LQR over move blocks, by OSQP's ADMM with a
+//!   fixed iteration count over generator-made tables, warm-started, its
+//!   first input projected onto the limits;
 //! - [`Status`]: what happened, as a bit set.
 //!
 //! # Numbers that are not finite
@@ -57,7 +57,9 @@ mod validate;
 pub use constraints::InputConstraints;
 pub use coupled::{CoupledBox, Piece};
 pub use law::lqr_law;
-pub use mpc::{AdmmMemory, AdmmParts, AdmmSettings, AdmmWorkspace, Mpc, MpcSolve, Observer};
+pub use mpc::{
+    AdmmMemory, AdmmParts, AdmmSettings, AdmmWorkspace, Mpc, MpcDims, MpcSolve, Observer,
+};
 pub use projection::{Projection, ProjectionOutcome};
 pub use scalar::Scalar;
 pub use schedule::Schedule;
@@ -65,6 +67,7 @@ pub use status::Status;
 pub use validate::ScheduleError;
 
 /// Version of the table format emitted by `gainsched-codegen`; generated
-/// modules assert at compile time that it equals theirs. Format 2: the MPC's
-/// tables are input-major and `M` is stored as its diagonal blocks.
-pub const FORMAT_VERSION: u32 = 2;
+/// modules assert at compile time that it equals theirs. Format 3: the MPC
+/// is a QP in the corrections to the LQR over move blocks, with state rows
+/// (see [`Mpc`]).
+pub const FORMAT_VERSION: u32 = 3;

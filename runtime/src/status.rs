@@ -61,8 +61,9 @@ impl Status {
     /// the constraints, else the trim of the nearest grid node. Set with
     /// [`Status::NON_FINITE`] (non-finite input), with
     /// [`Status::INVALID_TABLE`] (no feasible trim to start the projection
-    /// from), or alone (the projection broke down numerically; not seen in
-    /// the tests, kept as the defined answer).
+    /// from), or alone (the projection broke down numerically: seen only for
+    /// huge finite inputs, e.g. a reference of 2.4e31 in the MPC's property
+    /// test).
     pub const FALLBACK: Status = Status(1 << 11);
     /// The tables are inconsistent (lengths that do not match the axes, or a
     /// node trim outside the constraints, which the generator rules out): the
@@ -71,8 +72,15 @@ impl Status {
     /// reports the cause.
     pub const INVALID_TABLE: Status = Status(1 << 12);
 
+    /// The MPC's plan holds a state limit at its bound (or, soft, beyond
+    /// it): informational, normal in flight.
+    pub const STATE_LIMITED: Status = Status(1 << 13);
+    /// The MPC's hard state limits cannot be met: the input is the
+    /// projected LQR input, not the MPC's (set with [`Status::FALLBACK`]).
+    pub const INFEASIBLE: Status = Status(1 << 14);
+
     /// Every flag this crate defines.
-    pub const ALL: Status = Status(0x1fff);
+    pub const ALL: Status = Status(0x7fff);
 
     /// The flag for "axis `axis` clamped"; empty for `axis >= 4`.
     #[must_use]
@@ -117,7 +125,7 @@ impl Status {
     /// inputs, not inexact, not a fallback, and from consistent tables.
     #[must_use]
     pub const fn is_ok(self) -> bool {
-        self.0 & !(Status::CLAMPED.0 | Status::LIMITED.0) == 0
+        self.0 & !(Status::CLAMPED.0 | Status::LIMITED.0 | Status::STATE_LIMITED.0) == 0
     }
 
     /// `true` when every flag of `other` is set in `self` (`true` for an
@@ -158,7 +166,7 @@ impl BitOrAssign for Status {
     }
 }
 
-const NAMES: [(Status, &str); 13] = [
+const NAMES: [(Status, &str); 15] = [
     (Status::CLAMPED_AXIS_0, "CLAMPED_AXIS_0"),
     (Status::CLAMPED_AXIS_1, "CLAMPED_AXIS_1"),
     (Status::CLAMPED_AXIS_2, "CLAMPED_AXIS_2"),
@@ -172,6 +180,8 @@ const NAMES: [(Status, &str); 13] = [
     (Status::INEXACT, "INEXACT"),
     (Status::FALLBACK, "FALLBACK"),
     (Status::INVALID_TABLE, "INVALID_TABLE"),
+    (Status::STATE_LIMITED, "STATE_LIMITED"),
+    (Status::INFEASIBLE, "INFEASIBLE"),
 ];
 
 /// Prints the flag names joined by `|`, e.g. `Status(CLAMPED_AXIS_1 | LIMITED)`.

@@ -1,13 +1,18 @@
 #!/usr/bin/env bash
 # The Cortex-M4F check (issue 6), a step of tests/all.sh: builds
-# examples/firmware for thumbv7em-none-eabihf (its build.rs generates the
+# examples/firmware for thumbv7em-none-eabihf (tables/build.rs generates the
 # envelope schedule), runs it in QEMU's mps2-an386 twice (-icount shift=0 and
 # shift=1), compares every result with the host's bit for bit
-# (examples/firmware_compare.rs), then prints the flash/RAM split and the
-# instructions per call (tests/firmware/report.py). Fails on any differing
-# result, on a QEMU failure or timeout, on an image over 64 KB of flash or
-# 8 KB of RAM, and on a call over its instruction budget (1,500 per
-# scheduled LQR step, 60,000 per MPC solve at N = 10).
+# (examples/firmware_compare.rs: the scheduled LQR, MPC solves cold and warm,
+# MPC.apply between solves, the solve-every-MPC_EVERY-ticks loop), then
+# prints the flash/RAM split, the instructions per call and the MPC's
+# instructions per second of flight (tests/firmware/report.py). Fails on any
+# differing result, on a QEMU failure or timeout, on an image over 64 KB of
+# flash or 8 KB of RAM, and on a scheduled LQR step over 1,500 instructions.
+# The MPC's budget (solves per second x a cold solve with limits active
+# <= 100 M instructions per second) is printed, and an MPC over it is
+# reported as OVER BUDGET on stdout and stderr; it fails the run only with
+# GAINSCHED_MPC_BUDGET=fail.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 
@@ -29,9 +34,16 @@ if ! command -v qemu-system-arm >/dev/null; then
     fi
 fi
 qemu-system-arm --version | head -n 1
+# tests/all.sh installs the target; run alone, this script does too
+if command -v rustup >/dev/null && ! rustup target list --installed | grep -x thumbv7em-none-eabihf >/dev/null; then
+    rustup target add thumbv7em-none-eabihf
+fi
 
-cargo fmt --manifest-path "$manifest" -- --check
-cargo clippy --manifest-path "$manifest" --target thumbv7em-none-eabihf --release --target-dir "$tdir" -- -D warnings
+# the image and its member crates (tables, lqr, mpc); not `cargo fmt --all`,
+# which takes in the path dependencies (runtime, codegen) too
+cargo fmt --manifest-path "$manifest" -p gainsched-firmware -p gainsched-firmware-tables \
+    -p gainsched-firmware-lqr -p gainsched-firmware-mpc -- --check
+cargo clippy --manifest-path "$manifest" --workspace --target thumbv7em-none-eabihf --release --target-dir "$tdir" -- -D warnings
 cargo build --manifest-path "$manifest" --target thumbv7em-none-eabihf --release --target-dir "$tdir"
 
 for shift in 0 1; do

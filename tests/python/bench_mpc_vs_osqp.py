@@ -3,34 +3,35 @@
 the same exported MPC QP instances.
 
 Run from the repository root, after `bash tests/python/venv.sh`,
-`cargo build --release --example mpc_timing` and one export per horizon
-(`gainsched mpc SPEC --export-qp FILE --samples K`):
+`cargo build --release --example mpc_timing` and one export per blocking
+(`gainsched mpc SPEC --export-qp FILE --samples K [--blocks ...]`):
 
     target/py-venv/bin/python tests/python/bench_mpc_vs_osqp.py \\
         --timing-bin target/release/examples/mpc_timing FILE [FILE ...] [--json] \\
         [--rounds R] [--repeats K]
 
-For each export file (format "gainsched-mpc-qp/1", read and validated by
+For each export file (format "gainsched-mpc-qp/2", read and validated by
 check_osqp.load_export; a malformed file exits 2):
 
 1. runs `TIMING_BIN FILE`, which prints one JSON object with the per-solve
    times in nanoseconds (median, min, p95 over the file's instances, cold
-   start) of the runtime's ADMM and of Clarabel, the instance count, the ADMM
-   iteration count and its multiply-adds per iteration and per solve. A
-   missing timing binary exits 2; one that fails or prints no such object
-   exits 1.
-2. sets OSQP up once (upper triangle of H, C, l with -inf for null, u, and
-   q = 0, so that OSQP's cost scaling favours no instance) with polishing
-   off, warm_starting off and otherwise OSQP's defaults (rho 0.1, sigma 1e-6,
-   alpha 1.6, scaling 10, max_iter 4000, adaptive rho every 50 iterations),
-   and picks the loosest eps_abs = eps_rel of the ladder 1e-1, 1e-2, ..., 1e-8
-   at which every instance is "solved" and the worst
-   |u0_osqp - u0_clarabel|_inf over the instances is <= the export's
-   admm.tolerance (the accuracy the ADMM is held to). u0_osqp is
-   u_trim + dU_osqp[0:nu] as OSQP returns it, with no projection onto the
-   input limits (the ADMM's u0 is projected; OSQP's is not). If no eps
-   qualifies, 1e-8 is timed and marked with `*`.
-3. times OSQP at that eps: per instance `update(q=...)` then `solve()`,
+   start) of the runtime's ADMM and of Clarabel (the generator's host
+   solve), the instance count, the ADMM iteration count and its
+   multiply-adds per iteration and per solve. A missing timing binary exits
+   2; one that fails or prints no such object exits 1.
+2. sets OSQP up once on check_osqp's formulation of the QP (check_osqp.OsqpQp:
+   variables c and one slack per soft row in cost units, rows divided by
+   their largest coefficient; upper bounds b / a_r of the first instance,
+   replaced per instance) with polishing off, warm_starting off and
+   otherwise OSQP's defaults (rho 0.1, sigma 1e-6, alpha 1.6, scaling 10,
+   max_iter 4000, adaptive rho every 50 iterations), and picks the loosest
+   eps_abs = eps_rel of the ladder 1e-1, 1e-2, ..., 1e-8 at which every
+   instance is "solved" and the worst |u0_osqp - u0_clarabel|_inf over the
+   instances is <= the export's admm.tolerance (the accuracy the ADMM is
+   held to). u0_osqp is u_trim + c_osqp[0:nu] - K dx0 as OSQP returns it,
+   with no projection onto the input limits (the ADMM's u0 is projected;
+   OSQP's is not). If no eps qualifies, 1e-8 is timed and marked with `*`.
+3. times OSQP at that eps: per instance `update(u=...)` then `solve()`,
    from a cold start (warm_starting off, and rho put back to its initial
    value with update_settings(rho=...) before every solve, outside the timed
    region, so that the adaptive rho of one solve does not carry over to the
@@ -48,16 +49,38 @@ check_osqp.load_export; a malformed file exits 2):
    the ratio OSQP/ADMM from those two, and the per-round ratios are printed
    too (`--rounds 1` is the single measurement).
 
-Prints a table per file: horizon N, instances, ADMM iterations, ADMM and
+Accuracy, per file (from the export, no timing): the ADMM's recorded
+first inputs against Clarabel's (worst, median, and how many exceed
+admm.tolerance: OSQP is held to the tolerance on every instance, the ADMM's
+fixed iteration count may miss it on some), and the hard states: the
+instances whose projected LQR input (u_trim - K dx0 projected onto
+G u <= h, exactly: check_osqp.project_inputs) is farther than admm.tolerance
+from Clarabel's first input, i.e. those on which the MPC is not just the
+saturated LQR; their share is printed next to the export's `hard_share` (the
+tuning sample's) and the share flagged `state_active`, with the ADMM's and
+OSQP's worst first-input errors on them.
+
+TinyMPC: the issue asks to run TinyMPC with state boxes on instances that use
+boxes only and to report its iterations and time at equal first-input
+accuracy. A format-2 export holds no plant (A_d, B_d, Q, R), which
+TinyMPC's per-tick formulation needs, and no box-only instance has been
+exported (the shipped spec's state limits are an octagon in (phi, theta),
+its input limits a polytope, its QP move-blocked); so TinyMPC is not run,
+and one line per file says why (whether tinympc is importable, and which
+of the export's limits are not boxes).
+
+Prints a table per file: blocks N, instances, ADMM iterations, ADMM and
 Clarabel median ns (from the timing program), OSQP's eps, OSQP's median
 solve_time and wall ns, the ratios OSQP/ADMM and Clarabel/ADMM, and the
-multiply-adds per ADMM iteration and solve; `--json` prints the same (and
-more: min and p95, the eps ladder) as one JSON object instead.
+multiply-adds per ADMM iteration and solve, then the accuracy and hard-state
+lines; `--json` prints the same (and more: min and p95, the eps ladder) as
+one JSON object instead.
 
-It is a benchmark, not a test: it asserts no timing and exits 0 unless
-something broke. The eps choice is deterministic (OSQP's iteration depends
-only on the data and the settings); the times are not. OSQP's builtin
-algebra (QDLDL) is single-threaded, as is the runtime.
+It is a benchmark, not a test: it asserts no timing and no accuracy (that is
+check_osqp.py's job) and exits 0 unless something broke. The eps choice is
+deterministic (OSQP's iteration depends only on the data and the settings);
+the times are not. OSQP's builtin algebra (QDLDL) is single-threaded, as is
+the runtime.
 """
 
 import argparse
@@ -74,7 +97,7 @@ import numpy as np
 
 sys.dont_write_bytecode = True  # no __pycache__ in the source tree
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from check_osqp import load_all, osqp_data  # noqa: E402
+from check_osqp import OsqpQp, load_all, project_inputs  # noqa: E402
 
 EPS_LADDER = tuple(10.0 ** -k for k in range(1, 9))  # 1e-1 ... 1e-8, loosest first
 DEFAULT_REPEATS = 5
@@ -129,17 +152,18 @@ class OsqpBench:
     def __init__(self, osqp, e):
         self.osqp = osqp
         self.e = e
-        p, a, l, u = osqp_data(e)
+        self.qp = OsqpQp(e)
+        self.uppers = [self.qp.upper(ins["b"]) for ins in e["instances"]]
         self.solver = osqp.OSQP()
         with contextlib.redirect_stdout(io.StringIO()):  # OSQP may print via sys.stdout
-            self.solver.setup(p, np.zeros(p.shape[0]), a, l, u, polishing=False,
-                              warm_starting=False, verbose=False)
+            self.solver.setup(self.qp.P, self.qp.q, self.qp.A, self.qp.l, self.uppers[0],
+                              polishing=False, warm_starting=False, verbose=False)
         self.rho0 = self.solver.settings.rho
 
-    def solve(self, q):
+    def solve(self, upper):
         """Cold solve of one instance: (result, wall ns around solve())."""
         self.solver.update_settings(rho=self.rho0)
-        self.solver.update(q=q)
+        self.solver.update(u=upper)
         t0 = time.perf_counter_ns()
         res = self.solver.solve(raise_error=False)
         t1 = time.perf_counter_ns()
@@ -149,20 +173,22 @@ class OsqpBench:
         self.solver.update_settings(eps_abs=eps, eps_rel=eps)
 
     def accuracy(self, eps):
-        """Worst |u0_osqp - u0_clarabel|_inf, statuses and iterations at eps."""
+        """Worst |u0_osqp - u0_clarabel|_inf, statuses and iterations at eps
+        (u0_osqp = u_trim + c[0:nu] - K dx0, not projected)."""
         self.set_eps(eps)
-        nu, ut = self.e["nu"], self.e["u_trim"]
+        nu, ut, k = self.e["nu"], self.e["u_trim"], self.e["K"]
         errs, iters, unsolved = [], [], 0
-        for ins in self.e["instances"]:
-            res, _ = self.solve(ins["q"])
+        for ins, upper in zip(self.e["instances"], self.uppers):
+            res, _ = self.solve(upper)
             if res.info.status_val != self.osqp.SolverStatus.OSQP_SOLVED:
                 unsolved += 1
             x = np.asarray(res.x, dtype=float)
-            err = np.abs(ut + x[:nu] - ins["clarabel_u0"]).max()
+            err = np.abs(ut + x[:nu] - k @ ins["dx0"] - ins["clarabel_u0"]).max()
             errs.append(err if np.isfinite(err) else np.inf)
             iters.append(res.info.iter)
         return {"eps": eps, "worst_u0_error": float(max(errs)), "unsolved": unsolved,
-                "iterations_median": float(np.median(iters)), "iterations_max": int(max(iters))}
+                "iterations_median": float(np.median(iters)), "iterations_max": int(max(iters)),
+                "errors": errs}
 
     def choose_eps(self):
         tol = self.e["admm"]["tolerance"]
@@ -178,21 +204,97 @@ class OsqpBench:
     def time(self, eps, repeats):
         """Min over repeats per instance of solve_time and wall ns."""
         self.set_eps(eps)
-        qs = [ins["q"] for ins in self.e["instances"]]
-        solve_ns = np.full((repeats, len(qs)), np.inf)
-        wall_ns = np.full((repeats, len(qs)), np.inf)
+        uppers = self.uppers
+        solve_ns = np.full((repeats, len(uppers)), np.inf)
+        wall_ns = np.full((repeats, len(uppers)), np.inf)
         gc_was = gc.isenabled()
         gc.disable()
         try:
             for r in range(repeats):
-                for i, q in enumerate(qs):
-                    res, wall = self.solve(q)
+                for i, upper in enumerate(uppers):
+                    res, wall = self.solve(upper)
                     solve_ns[r, i] = res.info.solve_time * 1e9
                     wall_ns[r, i] = wall
         finally:
             if gc_was:
                 gc.enable()
         return stats(solve_ns.min(axis=0)), stats(wall_ns.min(axis=0))
+
+
+def accuracy_and_hard_states(e, osqp_errors):
+    """The ADMM's recorded first-input errors against Clarabel's, and the hard
+    states: the instances whose projected LQR input is farther than
+    admm.tolerance from Clarabel's first input (see the module docs)."""
+    tol = e["admm"]["tolerance"]
+    g, h, k, ut = e["G"], e["h"], e["K"], e["u_trim"]
+    admm_err, lqr_dist = [], []
+    for ins in e["instances"]:
+        admm_err.append(float(np.abs(ins["admm_u0"] - ins["clarabel_u0"]).max()))
+        lqr = project_inputs(g, h, ut - k @ ins["dx0"])
+        lqr_dist.append(float(np.abs(lqr - ins["clarabel_u0"]).max()) if lqr is not None
+                        else np.inf)
+    admm_err, lqr_dist = np.array(admm_err), np.array(lqr_dist)
+    osqp_err = np.array(osqp_errors, dtype=float)
+    hard = lqr_dist > tol
+    count = len(admm_err)
+
+    def worst(x):
+        return float(x.max()) if len(x) else None
+
+    return {
+        "admm_worst_u0_error": float(admm_err.max()),
+        "admm_median_u0_error": float(np.median(admm_err)),
+        "admm_over_tolerance": [int(i) for i in np.flatnonzero(admm_err > tol)],
+        "recorded_worst_error": e["admm"]["worst_error"],
+        "recorded_median_error": e["admm"]["median_error"],
+        "hard": int(hard.sum()),
+        "hard_share": float(hard.sum() / count),
+        "recorded_hard_share": e["admm"]["hard_share"],
+        "state_active": int(sum(ins["state_active"] for ins in e["instances"])),
+        "hard_admm_worst_u0_error": worst(admm_err[hard]),
+        "hard_osqp_worst_u0_error": worst(osqp_err[hard]),
+        "easy_admm_worst_u0_error": worst(admm_err[~hard]),
+        "lqr_median_distance_hard": float(np.median(lqr_dist[hard])) if hard.any() else None,
+    }
+
+
+def tinympc_status():
+    """(importable, note) for tinympc in this interpreter."""
+    try:
+        import tinympc  # noqa: F401
+    except ImportError:
+        return False, ("tinympc is not installed in this venv (not in requirements.txt: "
+                       "tinympc 0.0.8 on PyPI is a source distribution only and pins "
+                       "scipy < 1.12 for CPython < 3.13, against the pinned scipy "
+                       f"{__import__('scipy').__version__})")
+    version = getattr(__import__("tinympc"), "__version__", "unknown version")
+    return True, f"tinympc {version} is importable"
+
+
+def tinympc_note(e, status):
+    """One line: why TinyMPC is not run on this export."""
+    _, why_module = status
+    reasons = []
+    multi = [i for i in range(e["nc"]) if np.count_nonzero(e["G"][i]) > 1]
+    if multi:
+        reasons.append(f"the input limits are not a box ({len(multi)} of {e['nc']} rows of G "
+                       "involve several inputs)")
+    sr = e["state_rows"]
+    if len(sr):
+        # block 0's state rows; a box has two opposite rows per limited direction
+        rpb = e["nr"] // e["horizon"]
+        first = [r for r in sr if r < rpb]
+        rank = int(np.linalg.matrix_rank(e["E"][first])) if first else 0
+        if len(first) != 2 * rank:
+            reasons.append(f"the state rows are not a box ({len(first)} rows per block over "
+                           f"{rank} directions; a box has 2 per direction)")
+    if any(m != 1 for m in e["blocks"]):
+        reasons.append(f"the QP is move-blocked ({e['blocks']}), TinyMPC plans every tick")
+    head = f"TinyMPC: not run on {os.path.basename(e['path'])}: "
+    if reasons:
+        head += "it has no box-only instances (" + "; ".join(reasons) + "), and "
+    return (head + "format 2 carries no plant (A_d, B_d, Q, R), which TinyMPC's formulation "
+            f"needs; {why_module}")
 
 
 def bench_file(osqp, e, binary, repeats, rounds, log):
@@ -208,6 +310,7 @@ def bench_file(osqp, e, binary, repeats, rounds, log):
     b = OsqpBench(osqp, e)
     log(f"{name}: choosing OSQP's eps ...")
     chosen, ladder = b.choose_eps()
+    acc = accuracy_and_hard_states(e, chosen["errors"])
     per_round = []
     for k in range(rounds):
         log(f"{name}: round {k + 1}/{rounds}: {os.path.basename(binary)}, then OSQP at eps "
@@ -229,6 +332,7 @@ def bench_file(osqp, e, binary, repeats, rounds, log):
         "file": e["path"],
         "spec": e["spec"],
         "horizon": e["horizon"],
+        "blocks": e["blocks"],
         "nx": e["nx"], "nu": e["nu"], "nc": e["nc"],
         "instances": len(e["instances"]),
         "admm": {"ns": t["admm_ns"], "iterations": t["iterations"],
@@ -248,6 +352,7 @@ def bench_file(osqp, e, binary, repeats, rounds, log):
         "round_ratios_osqp_admm": round_ratios,
         "ratio_osqp_wall_admm": ratio(wall_ns["median"]),
         "ratio_clarabel_admm": ratio(float(t["clarabel_ns"]["median"])),
+        "accuracy": acc,
     }
 
 
@@ -285,11 +390,13 @@ def print_table(rows, meta):
     print(f"1-minute load average: {meta['load_start']:.2f} before, {meta['load_end']:.2f} after "
           "(other work on the machine skews the times)")
     print("ADMM, Clarabel: the timing program's median per-solve time over the instances "
-          "(cold start)")
-    print("OSQP: polishing off, warm start off, rho reset before each solve; loosest eps "
-          "with every instance solved and worst |u0_osqp - u0_clarabel|_inf <= admm.tolerance "
-          "(u0_osqp = u_trim + dU[0:nu], not projected); ns = info.solve_time (C solver, "
-          "no Python overhead), wall = perf_counter around solve(); min of "
+          "(cold start); N = blocks")
+    print("OSQP: check_osqp.py's formulation (one slack per soft row in cost units, rows "
+          "scaled to a largest coefficient of 1), polishing off, warm start off, rho reset "
+          "before each solve, otherwise OSQP's defaults; loosest eps with every instance "
+          "solved and worst |u0_osqp - u0_clarabel|_inf <= admm.tolerance (u0_osqp = u_trim + "
+          "c[0:nu] - K dx0, not projected); ns = info.solve_time (C solver, no Python "
+          "overhead), wall = perf_counter around solve(); min of "
           f"{meta['repeats']} repeats per instance, median over instances")
     print(f"{meta['rounds']} alternating rounds (timing program, then OSQP); every time below is "
           "from its round with the smallest median (the least disturbed by other work), and "
@@ -315,13 +422,38 @@ def print_table(rows, meta):
         ladder = ", ".join(f"{a['eps']:.0e}: {a['worst_u0_error']:.1e}"
                            + (f" ({a['unsolved']} unsolved)" if a["unsolved"] else "")
                            for a in o["ladder"])
-        print(f"N={r['horizon']} {os.path.basename(r['file'])}: admm.tolerance "
+        print(f"N={r['horizon']} blocks {r['blocks']} {os.path.basename(r['file'])}: "
+              f"admm.tolerance "
               f"{r['admm']['tolerance']:.2e}; OSQP worst |u0 - u0_clarabel| by eps: {ladder}")
         print(f"  OSQP/ADMM per round: "
               + ", ".join(fmt_ratio(x) for x in r["round_ratios_osqp_admm"]))
         if not o["tolerance_met"]:
             print(f"  * no eps down to {EPS_LADDER[-1]:.0e} met the tolerance; timed at "
                   f"{o['eps']:.0e}")
+        a = r["accuracy"]
+        over = a["admm_over_tolerance"]
+        print(f"  ADMM |u0_admm - u0_clarabel| (from the export): worst "
+              f"{a['admm_worst_u0_error']:.2e}, median {a['admm_median_u0_error']:.2e} "
+              f"(recorded by the tuning: worst {a['recorded_worst_error']:.2e}, median "
+              f"{a['recorded_median_error']:.2e}); above admm.tolerance on {len(over)}/"
+              f"{r['instances']}" + (f" (instances {over[:10]}"
+                                     + ("..." if len(over) > 10 else "") + ")" if over else "")
+              + ("; so the ratio compares OSQP meeting the tolerance everywhere with an ADMM "
+                 "that misses it there" if over else ""))
+        n = r["instances"]
+
+        def e2(x):
+            return "-" if x is None else f"{x:.2e}"
+
+        print(f"  hard states (projected LQR input farther than admm.tolerance from Clarabel's "
+              f"u0): {a['hard']}/{n} ({100 * a['hard_share']:.1f} %; the tuning sample's "
+              f"hard_share {100 * a['recorded_hard_share']:.1f} %; state_active "
+              f"{a['state_active']}/{n}); worst |u0 - u0_clarabel| on them: ADMM "
+              f"{e2(a['hard_admm_worst_u0_error'])}, OSQP at eps {o['eps']:.0e} "
+              f"{e2(a['hard_osqp_worst_u0_error'])}; ADMM on the others "
+              f"{e2(a['easy_admm_worst_u0_error'])}")
+    for r in rows:
+        print(r["tinympc"])
 
 
 def main():
@@ -354,6 +486,9 @@ def main():
 
     load_start = os.getloadavg()[0]
     rows = [bench_file(osqp, e, binary, args.repeats, args.rounds, log) for e in exports]
+    tiny = tinympc_status()
+    for e, r in zip(exports, rows):
+        r["tinympc"] = tinympc_note(e, tiny)
     cpu, cores = machine()
     meta = {"cpu": cpu, "cores": cores, "osqp": osqp.__version__, "numpy": np.__version__,
             "scipy": scipy.__version__, "repeats": args.repeats, "rounds": args.rounds,

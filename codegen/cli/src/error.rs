@@ -50,7 +50,7 @@ pub enum CliError {
         state: String,
     },
     /// `--horizon` out of range.
-    #[error("--horizon must be 1 to {max}")]
+    #[error("--horizon and --blocks: 1 to {max} blocks, each of at least one tick")]
     Horizon {
         /// The largest horizon.
         max: usize,
@@ -208,7 +208,7 @@ mod tests {
         assert_eq!(one_line(&CliError::Samples), "--samples must be at least 1");
         assert_eq!(
             one_line(&CliError::Horizon { max: 64 }),
-            "--horizon must be 1 to 64"
+            "--horizon and --blocks: 1 to 64 blocks, each of at least one tick"
         );
     }
 }

@@ -72,9 +72,13 @@ enum Command {
             required_unless_present = "export_qp"
         )]
         x0: Option<String>,
-        /// Override the spec's horizon.
-        #[arg(long)]
+        /// Override the spec's blocks with this many blocks of one tick, solved every tick.
+        #[arg(long, conflicts_with = "blocks")]
         horizon: Option<usize>,
+        /// Override the spec's blocks (control ticks per block, comma-separated), solved every
+        /// first-block ticks.
+        #[arg(long, value_delimiter = ',')]
+        blocks: Option<Vec<usize>>,
         /// Write sampled QP instances with both solutions as JSON to this file instead.
         #[arg(long, conflicts_with = "x0")]
         export_qp: Option<PathBuf>,
@@ -156,13 +160,14 @@ fn main() -> ExitCode {
             spec,
             x0,
             horizon,
+            blocks,
             export_qp,
             samples,
             json,
         } => mpc::run(
             spec,
             x0.as_deref(),
-            *horizon,
+            horizon.map(|n| vec![1; n]).or_else(|| blocks.clone()),
             export_qp.as_deref(),
             *samples,
             *json,

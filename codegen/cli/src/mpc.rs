@@ -39,16 +39,19 @@ fn fmt_row(v: &[f64]) -> String {
 pub fn run(
     spec_path: &Path,
     x0: Option<&str>,
-    horizon: Option<usize>,
+    blocks: Option<Vec<usize>>,
     export: Option<&Path>,
     samples: usize,
     as_json: bool,
 ) -> Result<(), CliError> {
     let spec = Spec::read(spec_path)?;
-    if horizon.is_some_and(|n| n == 0 || n > MAX_HORIZON) {
+    if blocks
+        .as_ref()
+        .is_some_and(|b| b.is_empty() || b.len() > MAX_HORIZON || b.contains(&0))
+    {
         return Err(CliError::Horizon { max: MAX_HORIZON });
     }
-    let d = mpc::design(&spec, horizon).map_err(|source| CliError::Mpc {
+    let d = mpc::design(&spec, blocks.as_deref()).map_err(|source| CliError::Mpc {
         path: spec_path.to_path_buf(),
         source: Box::new(source),
     })?;
@@ -66,11 +69,12 @@ pub fn run(
     }
     let t = &d.tuning;
     println!(
-        "MPC at {}: N = {}, {} variables, {} constraint rows; ADMM rho = {} ({}), {} iterations ({})",
+        "MPC at {}: N = {} blocks of {:?} ticks, {} variables, {} rows; ADMM rho = {} ({}), {} iterations ({})",
         d.label,
-        d.qp.horizon,
+        d.qp.horizon(),
+        d.qp.blocks,
         d.qp.nv(),
-        d.qp.nz(),
+        d.qp.nr(),
         t.rho,
         if t.auto_rho { "auto" } else { "spec" },
         t.iterations,
@@ -80,7 +84,7 @@ pub fn run(
     println!("first input       {}", head.join(" "));
     println!(
         "  clarabel        {}   {} in {} iterations",
-        fmt_row(&c.clarabel[0]),
+        fmt_row(&d.first_input(&c.host)),
         c.host.status.name(),
         c.host.iterations
     );
@@ -99,8 +103,8 @@ pub fn run(
             "VIOLATES the limits (unconstrained law)"
         }
     );
-    println!("sequence (stage: clarabel | admm prediction)");
-    for (k, (cl, a)) in c.clarabel.iter().zip(&c.admm.sequence).enumerate() {
+    println!("corrections to the LQR (block: clarabel | admm plan)");
+    for (k, (cl, a)) in c.clarabel.iter().zip(&c.admm.plan).enumerate() {
         println!("  {k:>3}  {} | {}", fmt_row(cl), fmt_row(a));
     }
     Ok(())
@@ -114,7 +118,7 @@ fn export_qp(spec: &Spec, d: &MpcDesign, path: &Path, samples: usize) -> Result<
     write_if_changed(path, &format!("{doc}\n"))?;
     println!(
         "wrote {samples} QP instances (N = {}, {} variables) to {}",
-        d.qp.horizon,
+        d.qp.horizon(),
         d.qp.nv(),
         path.display()
     );

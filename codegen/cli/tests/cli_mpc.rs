@@ -60,8 +60,8 @@ fn small_state_gives_three_equal_answers() {
         vec_of(&v["lqr"]["u0"]),
     );
     assert_eq!(v["clarabel"]["status"], "solved");
-    assert_eq!(v["clarabel"]["U"].as_array().unwrap().len(), 10);
-    assert_eq!(v["admm"]["U"].as_array().unwrap().len(), 10);
+    assert_eq!(v["clarabel"]["C"].as_array().unwrap().len(), 7);
+    assert_eq!(v["admm"]["C"].as_array().unwrap().len(), 7);
     assert!(v["admm"]["iterations"].as_u64().unwrap() >= 1);
     assert_eq!(v["lqr"]["within_limits"], true);
     assert!(max_diff(&c, &l) <= 1e-8 * 130.0, "{c:?} vs {l:?}");
@@ -71,10 +71,9 @@ fn small_state_gives_three_equal_answers() {
 #[test]
 fn large_step_saturates_and_both_solvers_keep_the_limits() {
     let spec = envelope();
-    // The paper's weights read in SI are gentle (MODEL.md): it takes a
-    // 150 m/s sink rate and a 2 rad roll for the LQR to ask for more than the
-    // 250 V polytope allows
-    let v = json(&["mpc", &spec, "--x0", "0,0,0,0,0,-150,2,0,0,0", "--json"]);
+    // 1 m low, sinking at 2 m/s, rolled 0.3 rad (inside the 30 deg tilt
+    // limit): the LQR asks for more than the 250 V polytope allows
+    let v = json(&["mpc", &spec, "--x0", "0,0,-1,0,0,-2,0.3,0,0,0", "--json"]);
     assert_eq!(v["lqr"]["within_limits"], false, "{v}");
     let tol = v["admm"]["tolerance"].as_f64().unwrap();
     let (c, a) = (vec_of(&v["clarabel"]["u0"]), vec_of(&v["admm"]["u0"]));
@@ -92,7 +91,7 @@ fn text_report_shows_the_three_solutions() {
     let out = gainsched(&["mpc", &envelope(), "--x0", "0,0,0.02,0,0,0,0,0,0,0"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    for word in ["clarabel", "admm", "lqr", "sequence", "rho ="] {
+    for word in ["clarabel", "admm", "lqr", "corrections", "rho ="] {
         assert!(text.contains(word), "{word} missing from\n{text}");
     }
 }
@@ -109,8 +108,8 @@ fn export_writes_instances_with_both_solutions() {
         file.to_str().unwrap(),
         "--samples",
         "7",
-        "--horizon",
-        "4",
+        "--blocks",
+        "8,16,32",
     ]);
     assert!(
         out.status.success(),
@@ -119,17 +118,18 @@ fn export_writes_instances_with_both_solutions() {
     );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
-    assert_eq!(v["format"], "gainsched-mpc-qp/1");
-    assert_eq!(v["horizon"], 4);
-    assert_eq!(v["H"].as_array().unwrap().len(), 12);
-    assert_eq!(v["C"].as_array().unwrap().len(), 24);
-    assert!(v["l"].as_array().unwrap().iter().all(|x| x.is_null()));
+    assert_eq!(v["format"], "gainsched-mpc-qp/2");
+    assert_eq!(v["blocks"], serde_json::json!([8, 16, 32]));
+    assert_eq!(v["H"].as_array().unwrap().len(), 9);
+    // 8 tilt rows and 6 actuator rows per block
+    assert_eq!(v["A"].as_array().unwrap().len(), 42);
+    assert_eq!(v["soft"].as_array().unwrap().len(), 24);
     let inst = v["instances"].as_array().unwrap();
     assert_eq!(inst.len(), 7);
     for i in inst {
-        assert_eq!(vec_of(&i["q"]).len(), 12);
-        assert_eq!(vec_of(&i["clarabel"]["dU"]).len(), 12);
-        assert_eq!(vec_of(&i["admm"]["dU"]).len(), 12);
+        assert_eq!(vec_of(&i["b"]).len(), 42);
+        assert_eq!(vec_of(&i["clarabel"]["c"]).len(), 9);
+        assert_eq!(i["admm"]["plan"].as_array().unwrap().len(), 3);
         assert_eq!(vec_of(&i["admm"]["u0"]).len(), 3);
     }
 }

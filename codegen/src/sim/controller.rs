@@ -5,9 +5,8 @@
 use super::scenario::ControllerKind;
 use super::tables::{scheduled_law, ScheduledLaw, NU, NX};
 use crate::design::mpc::admm::{AdmmRunner, HostMemory};
-use crate::design::mpc::host::HostStatus;
-use crate::design::mpc::soft::SoftSolver;
-use crate::design::mpc::{HostMpc, MpcDesign, MpcError};
+use crate::design::mpc::host::{HostSolver, HostStatus};
+use crate::design::mpc::MpcDesign;
 use crate::grid::GridResult;
 use crate::limits::padded_rows;
 use crate::spec::{Constraints, Spec};
@@ -54,10 +53,8 @@ pub struct Design<'a> {
     pub spec: &'a Spec,
     /// Its grid.
     pub grid: &'a GridResult,
-    /// Its target MPC, when it has an `[mpc]` section the target solves.
+    /// Its MPC, when it has an `[mpc]` section.
     pub mpc: Option<&'a MpcDesign>,
-    /// Its host MPC, when it has an `[mpc]` section.
-    pub host_mpc: Option<&'a HostMpc>,
 }
 
 fn f32s(v: &[f64]) -> Vec<f32> {
@@ -173,22 +170,33 @@ fn lqr(kind: ControllerKind, d: &Design<'_>) -> Result<Box<dyn Controller>, Stri
     }))
 }
 
+/// The runtime's ADMM (table precision): solves every `every` ticks, and
+/// in between applies the LQR with the plan's first correction
+/// (`Mpc::apply`), as the firmware does.
 struct Admm {
     runner: Box<dyn AdmmRunner>,
     mem: HostMemory,
+    every: usize,
+    tick: usize,
 }
 
 impl Controller for Admm {
     fn control(&mut self, x: &[f64; NX], x_ref: &[f64; NX]) -> Decision {
-        let run = self.runner.run(x, x_ref, &mut self.mem, None);
-        let u: [f64; NU] = core::array::from_fn(|i| run.u0.get(i).copied().unwrap_or(f64::NAN));
-        let raw = match run.sequence.first() {
-            Some(s) if s.len() == NU => core::array::from_fn(|i| s[i]),
-            _ => u,
+        let solve = self.tick.is_multiple_of(self.every.max(1));
+        self.tick += 1;
+        let run = if solve {
+            self.runner.run(x, x_ref, &mut self.mem, None)
+        } else {
+            self.runner.apply(x, x_ref, &mut self.mem)
         };
+        if run.solve.status.contains(Status::NON_FINITE_STATE) {
+            // the plan was dropped: solve again at the next tick
+            self.tick = 0;
+        }
+        let u: [f64; NU] = core::array::from_fn(|i| run.u0.get(i).copied().unwrap_or(f64::NAN));
         Decision {
             u,
-            raw,
+            raw: u,
             status: run.solve.status,
             iterations: run.solve.iterations,
         }
@@ -200,8 +208,8 @@ impl Controller for Admm {
 /// plus the last solve's first correction), projected onto the actuator
 /// limits, as the target's loop does.
 struct Clarabel {
-    design: HostMpc,
-    solver: SoftSolver,
+    design: MpcDesign,
+    solver: HostSolver,
     limits: InputConstraints<f64, NU, MAX_ROWS>,
     tick: usize,
     correction: [f64; NU],
@@ -247,7 +255,7 @@ impl Controller for Clarabel {
                 }
             }
         }
-        let k = &d.blocked.k;
+        let k = &d.qp.k;
         let raw: [f64; NU] = core::array::from_fn(|i| {
             trim[i] + self.correction[i] - (0..NX).map(|j| k[(i, j)] * dx[j]).sum::<f64>()
         });
@@ -290,21 +298,19 @@ pub fn build(kind: ControllerKind, d: &Design<'_>) -> Result<Box<dyn Controller>
     match kind {
         ControllerKind::HoverLqr | ControllerKind::ScheduledLqr => lqr(kind, d).map_err(err),
         ControllerKind::MpcAdmm | ControllerKind::MpcClarabel => {
+            let m = d
+                .mpc
+                .ok_or_else(|| err("the spec has no [mpc] section".to_string()))?;
             if kind == ControllerKind::MpcAdmm {
-                let m = d.mpc.ok_or_else(|| {
-                    err(if d.host_mpc.is_some() {
-                        MpcError::TargetSolver.to_string()
-                    } else {
-                        "the spec has no [mpc] section".to_string()
-                    })
-                })?;
                 let runner = m.runner().map_err(|e| err(e.to_string()))?;
                 let mem = runner.memory();
-                Ok(Box::new(Admm { runner, mem }))
+                Ok(Box::new(Admm {
+                    runner,
+                    mem,
+                    every: m.every,
+                    tick: 0,
+                }))
             } else {
-                let m = d
-                    .host_mpc
-                    .ok_or_else(|| err("the spec has no [mpc] section".to_string()))?;
                 if m.h.len() > MAX_ROWS {
                     return Err(err(format!(
                         "{} actuator rows: the simulator's projection holds {MAX_ROWS}",
@@ -313,7 +319,7 @@ pub fn build(kind: ControllerKind, d: &Design<'_>) -> Result<Box<dyn Controller>
                 }
                 Ok(Box::new(Clarabel {
                     design: m.clone(),
-                    solver: SoftSolver::new(&m.blocked),
+                    solver: HostSolver::new(&m.qp),
                     limits: padded_rows(&m.g, &m.h),
                     tick: 0,
                     correction: [0.0; NU],

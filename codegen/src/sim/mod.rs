@@ -18,7 +18,6 @@ pub mod scenario;
 pub mod sensor;
 pub mod tables;
 
-use crate::design::mpc::{design_host, HostMpc};
 use crate::generate::{generate, Generated};
 use crate::model::Model;
 use crate::spec::{ModelSpec, Spec};
@@ -65,8 +64,6 @@ pub struct Simulation {
     pub rate_hz: f64,
     /// The spec's input limits.
     pub limits: Limits,
-    /// The host's MPC (Clarabel), when the spec has an `[mpc]` section.
-    pub host_mpc: Option<HostMpc>,
 }
 
 impl Simulation {
@@ -108,28 +105,10 @@ impl Simulation {
                 .collect(),
             h: c.h.clone(),
         };
-        let host_mpc = match &spec.mpc {
-            Some(_) => Some(design_host(&spec, None).map_err(|source| {
-                crate::generate::GenerateError::Mpc {
-                    file: spec.file.clone(),
-                    source: Box::new(source),
-                }
-            })?),
-            None => None,
-        };
-        // A host-only MPC (state limits, move blocks) generates no target
-        // tables: the rest of the spec is generated without it.
-        let generated = if host_mpc.as_ref().is_some_and(|h| !h.target_ready()) {
-            let mut lqr_only = spec.clone();
-            lqr_only.mpc = None;
-            generate(&lqr_only)?
-        } else {
-            generate(&spec)?
-        };
+        let generated = generate(&spec)?;
         Ok(Self {
             spec,
             generated,
-            host_mpc,
             plant,
             rate_hz,
             limits,
@@ -137,17 +116,14 @@ impl Simulation {
     }
 
     /// The controllers of `scenario` this spec can fly (the MPC ones need
-    /// an `[mpc]` section; mpc-admm one the target solves), with the ones it
-    /// cannot.
+    /// an `[mpc]` section), with the ones it cannot.
     pub fn available(
         &self,
         wanted: &[ControllerKind],
     ) -> (Vec<ControllerKind>, Vec<ControllerKind>) {
-        wanted.iter().partition(|k| match k {
-            ControllerKind::MpcAdmm => self.generated.mpc.is_some(),
-            ControllerKind::MpcClarabel => self.host_mpc.is_some(),
-            _ => true,
-        })
+        wanted
+            .iter()
+            .partition(|k| !k.is_mpc() || self.generated.mpc.is_some())
     }
 
     /// Flies `scenario` with `kind`.
@@ -161,7 +137,6 @@ impl Simulation {
             spec: &self.spec,
             grid: &self.generated.grid,
             mpc: self.generated.mpc.as_ref(),
-            host_mpc: self.host_mpc.as_ref(),
         };
         let mut c = build(kind, &design)?;
         let setup = Setup {

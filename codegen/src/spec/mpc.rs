@@ -18,9 +18,12 @@
 //!                                     # the largest |h_i| / max_j |G_ij|
 //! samples = 200                       # sampled initial states for auto
 //! max_iterations = 100                # largest count auto may choose
-//! alpha = 1.9                         # relaxation, in (0, 2)
-//! momentum = 0.125                    # on the split variable, in [0, 1)
-//! start = 1.75                        # cold-start blend b0 >= 0
+//! state_tolerance = 0.005             # auto target on the plan's excess
+//!                                     # state-row violation over Clarabel's
+//!                                     # (normalized rows, SI); default: 1 % of
+//!                                     # the smallest state-row slack at the trim
+//! alpha = 1.6                         # relaxation, in (0, 2)
+//! sigma = 1e-6                        # proximal weight, > 0
 //! ```
 
 use super::ctx::Ctx;
@@ -74,10 +77,12 @@ pub struct AdmmConfig {
     pub iterations: Option<u32>,
     /// Relaxation in `(0, 2)`.
     pub alpha: f64,
-    /// Momentum in `[0, 1)`.
-    pub momentum: f64,
-    /// Cold-start blend `>= 0`.
-    pub start: f64,
+    /// The proximal weight `sigma > 0`.
+    pub sigma: f64,
+    /// Target of the plan's excess state-row violation for `auto`
+    /// (normalized rows, SI); `None`: the default of
+    /// `crate::design::mpc::tune::default_state_tolerance`.
+    pub state_tolerance: Option<f64>,
     /// Target error of the first input for `auto` (SI input units, infinity
     /// norm).
     pub tolerance: f64,
@@ -339,24 +344,27 @@ pub(super) fn resolve(
     let alpha = float(
         a.and_then(|a| a.alpha.as_ref()),
         "mpc.admm.alpha",
-        1.9,
+        1.6,
         &|x| x > 0.0 && x < 2.0,
         "in (0, 2)",
     )?;
-    let momentum = float(
-        a.and_then(|a| a.momentum.as_ref()),
-        "mpc.admm.momentum",
-        0.125,
-        &|x| (0.0..1.0).contains(&x),
-        "in [0, 1)",
+    let sigma = float(
+        a.and_then(|a| a.sigma.as_ref()),
+        "mpc.admm.sigma",
+        1e-6,
+        &|x| x.is_finite() && x > 0.0,
+        "> 0",
     )?;
-    let start = float(
-        a.and_then(|a| a.start.as_ref()),
-        "mpc.admm.start",
-        1.75,
-        &|x| x.is_finite() && x >= 0.0,
-        ">= 0",
-    )?;
+    let state_tolerance = match a.and_then(|a| a.state_tolerance.as_ref()) {
+        None => None,
+        Some(s) => Some(float(
+            Some(s),
+            "mpc.admm.state_tolerance",
+            0.0,
+            &|x| x.is_finite() && x > 0.0,
+            "> 0",
+        )?),
+    };
     let tolerance = float(
         a.and_then(|a| a.tolerance.as_ref()),
         "mpc.admm.tolerance",
@@ -385,8 +393,8 @@ pub(super) fn resolve(
             rho,
             iterations,
             alpha,
-            momentum,
-            start,
+            sigma,
+            state_tolerance,
             tolerance,
             samples,
             max_iterations,

@@ -142,9 +142,9 @@ pub(crate) struct RawAdmm {
     #[serde(default)]
     pub alpha: Option<Spanned<f64>>,
     #[serde(default)]
-    pub momentum: Option<Spanned<f64>>,
+    pub sigma: Option<Spanned<f64>>,
     #[serde(default)]
-    pub start: Option<Spanned<f64>>,
+    pub state_tolerance: Option<Spanned<f64>>,
     #[serde(default)]
     pub tolerance: Option<Spanned<f64>>,
     #[serde(default)]

@@ -24,10 +24,12 @@ pub fn control_step(
     schedule::SCHEDULE.control(&s, x, x_ref, u)
 }
 
-/// One MPC step at the spec's operating point (hover): the condensed MPC
-/// with the actuator limits, by the fixed-iteration ADMM, warm-started from
-/// `ws` (keep one per controller). Returns the first input, in volts, which
-/// always satisfies the limits.
+/// One MPC step at the spec's operating point (hover): the MPC with the
+/// actuator and tilt limits, by the fixed-iteration ADMM and its polish;
+/// `ws` (keep one per controller) holds the plan for
+/// `schedule::MPC.apply` on the `schedule::MPC_EVERY - 1` ticks between
+/// solves. Returns the first input, in volts, which always satisfies the
+/// limits.
 pub fn mpc_step(
     x: &[f32; schedule::NX],
     x_ref: &[f32; schedule::NX],
@@ -43,7 +45,7 @@ mod tests {
 
     #[test]
     fn mpc_saturates_within_the_limits_and_matches_the_lqr_when_inactive() {
-        let x_ref = schedule::MPC.x_trim;
+        let x_ref = schedule::MPC_X_TRIM;
         let mut ws = schedule::MpcWorkspace::new();
         let mut u = [0.0f32; schedule::NU];
         // small deviation: no limit binds, the MPC is the LQR at hover
@@ -66,8 +68,11 @@ mod tests {
         for (a, b) in u.iter().zip(&lqr) {
             assert!((a - b).abs() <= 1e-4 * 130.0, "{u:?} vs {lqr:?}");
         }
-        // a 150 m/s sink: the LQR would ask for 268 V; the MPC stays inside
-        x[5] = -150.0;
+        // 1 m low, sinking at 2 m/s, rolled 0.3 rad: the LQR would ask for
+        // 256 V; the MPC stays inside
+        x[2] = -1.0;
+        x[5] = -2.0;
+        x[6] = 0.3;
         let status = mpc_step(&x, &x_ref, &mut ws, &mut u);
         assert!(status.contains(Status::LIMITED), "{status:?}");
         assert!(schedule::MPC.constraints.is_feasible(&u), "{u:?}");

@@ -1,8 +1,12 @@
 //! The RoboFly controller on a Cortex-M4F: a bare-metal image for QEMU's
-//! `mps2-an386` that runs the scheduled LQR step and the ADMM MPC of the
-//! envelope schedule on the test vectors of `vectors.rs`, prints every
-//! result over semihosting as exact bit patterns, then counts executed
-//! instructions per call (see `bench.rs`) and exits through semihosting.
+//! `mps2-an386` that runs the scheduled LQR step and the MPC (its solve, and
+//! `apply` on the ticks between solves) of the envelope schedule on the test
+//! vectors of `vectors.rs`, prints every result over semihosting as exact
+//! bit patterns, then counts executed instructions per call (see
+//! `bench.rs`) and exits through semihosting.
+//!
+//! The controller code is in the member crates `lqr` (opt-level 3) and
+//! `mpc` (opt-level "s"), the tables in `tables`; `Cargo.toml` says why.
 //!
 //! ```text
 //! cargo build --manifest-path examples/firmware/Cargo.toml --target thumbv7em-none-eabihf --release
@@ -25,21 +29,28 @@ use core::panic::PanicInfo;
 use cortex_m_rt::{entry, exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, hio};
 
-/// The generated tables (data only), from `build.rs`.
-#[allow(dead_code)]
-mod schedule {
-    include!(concat!(env!("OUT_DIR"), "/robofly_envelope.rs"));
-}
+/// The generated tables (data only), from `tables/build.rs`.
+use gainsched_firmware_tables::schedule;
 
 #[path = "../vectors.rs"]
 mod vectors;
 
+/// The MPC's workspace (its plan and scratch), in `.bss` as a flight
+/// controller keeps it: too large for the stack, and it carries the plan
+/// from one tick to the next. Only `main` takes it.
+static mut MPC_WORKSPACE: schedule::MpcWorkspace = schedule::MpcWorkspace::new();
+
 #[entry]
 fn main() -> ! {
+    // SAFETY: the only reference to MPC_WORKSPACE, taken once: `main` runs
+    // once and never returns, and no interrupt handler touches it.
+    let Some(ws) = (unsafe { (&raw mut MPC_WORKSPACE).as_mut() }) else {
+        fail()
+    };
     let Ok(mut out) = hio::hstdout() else { fail() };
     let done = writeln!(out, "gainsched-firmware: Cortex-M4F, mps2-an386")
-        .and_then(|()| vectors::report(&mut out))
-        .and_then(|()| bench::run(&mut out))
+        .and_then(|()| vectors::report_with(&mut out, ws))
+        .and_then(|()| bench::run(&mut out, ws))
         .and_then(|()| {
             let (peak, reserved) = (stack::peak(), stack::reserved());
             writeln!(out, "stack peak={peak} reserved={reserved}")
@@ -67,7 +78,14 @@ fn fail() -> ! {
 #[panic_handler]
 fn panic(info: &PanicInfo) -> ! {
     if let Ok(mut err) = hio::hstderr() {
-        let _ = writeln!(err, "gainsched-firmware: panic: {info}");
+        // the file through write_str: `PanicInfo`'s own `Display` pulls
+        // core's string padding into the image (1.5 KB)
+        let _ = err.write_str("gainsched-firmware: panic at ");
+        if let Some(at) = info.location() {
+            let _ = err.write_str(at.file());
+            let _ = write!(err, ":{}:{}", at.line(), at.column());
+        }
+        let _ = writeln!(err, ": {}", info.message());
     }
     fail()
 }

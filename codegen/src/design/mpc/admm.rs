@@ -1,356 +1,320 @@
 //! The ADMM tables the target runs on, and host access to the runtime's
 //! ADMM (the same code the firmware runs) over them.
 
-use super::condense::CondensedQp;
+use super::predict::BlockedQp;
 use super::MpcError;
-use crate::limits::{padded_rows, recognize_coupled, Coupled, FromF64, Limits};
+use crate::limits::{padded_rows, FromF64, Limits};
 use crate::linalg::dense;
 use faer::Mat;
 use gainsched_runtime::{
-    AdmmMemory, AdmmParts, AdmmSettings, CoupledBox, InputConstraints, Mpc, MpcSolve, Piece,
-    Scalar, Status,
+    AdmmMemory, AdmmParts, AdmmSettings, InputConstraints, Mpc, MpcSolve, Scalar, Status,
 };
 
-/// The scaled problem and the precomputed splitting matrices (`f64`;
-/// rounded to the table precision when emitted or run).
+/// The scaled problem and the splitting matrix (`f64`; rounded to the
+/// table precision when emitted or run). See `gainsched_runtime::Mpc` for
+/// the iteration and the storage.
 #[derive(Debug, Clone)]
 pub struct AdmmTables {
-    /// `D` per input: `du = D v`, chosen so that the scaled Hessian has a
-    /// unit mean diagonal per input.
+    /// `D` per variable (`N nu`): `c = D c~`, so that `H~ = D H D` has a
+    /// unit diagonal.
     pub input_scale: Vec<f64>,
-    /// `E G D`, `nc x nu` (`E` per row: the scaled rows have unit Euclidean
-    /// norm; see [`scaling`]).
-    pub stage_rows: Mat<f64>,
-    /// `E (h - G u_trim)`, `nc`.
-    pub stage_bounds: Vec<f64>,
-    /// The same stage set in closed form, when it has that structure.
-    pub coupled: Option<Coupled>,
-    /// `M = rho (H~ + rho I)^-1`, `N nu x N nu`, symmetric (stage-major, as
-    /// the QP; the runtime's tables are input-major, see
-    /// [`AdmmTables::kkt_blocks`]).
+    /// `e_r` per row (`NR`): the scaled rows `e_r a_r' D` have unit
+    /// Euclidean norm (a zero row keeps `e_r = 1`).
+    pub row_scale: Vec<f64>,
+    /// `S~ = S D`, `N ny x N nu` (block-causal: block `j`'s rows vanish past
+    /// its first `(j + 1) nu` columns).
+    pub signal_gain: Mat<f64>,
+    /// `K = (H~ + sigma I + rho A~'A~)^-1`, symmetric.
     pub kkt_inverse: Mat<f64>,
-    /// The inputs in each diagonal block of `M` (consecutive inputs; `M` has
-    /// exact zeros between blocks): see [`input_blocks`].
-    pub input_blocks: Vec<usize>,
-    /// `-(H~ + rho I)^-1 F~`, `N nu x nx`.
-    pub state_gain: Mat<f64>,
-    /// `-H~^-1 F~`, `N nu x nx`: the unconstrained optimum (cold start).
-    pub unconstrained_gain: Mat<f64>,
+    /// `L` with `H~_j^-1 = L L'` per block (lower triangular, `N` blocks of
+    /// `nu x nu`, row-major): the polish's metric.
+    pub hessian_factor: Vec<f64>,
+    /// `mu~_r = mu / e_r` of the soft state rows (`N rs`, block-major);
+    /// empty when the state rows are hard.
+    pub penalty: Vec<f64>,
     /// `rho`.
     pub rho: f64,
+    /// `sigma`.
+    pub sigma: f64,
     /// `alpha`.
     pub alpha: f64,
-    /// `beta`.
-    pub momentum: f64,
-    /// `b0`.
-    pub start: f64,
     /// Iterations per solve.
     pub iterations: u32,
+    /// Largest hard state-row violation (scaled units) of a feasible plan.
+    pub infeasibility: f64,
 }
 
-/// The diagonal scalings `(D, E)` of a QP (see [`AdmmTables`]).
-pub fn scaling(qp: &CondensedQp) -> (Vec<f64>, Vec<f64>) {
-    let d: Vec<f64> = (0..qp.nu)
-        .map(|j| {
-            let mean = (0..qp.horizon)
-                .map(|k| qp.h[(k * qp.nu + j, k * qp.nu + j)])
-                .sum::<f64>()
-                / qp.horizon as f64;
-            1.0 / mean.sqrt()
+/// The ADMM's fixed parameters besides `rho` and the iteration count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Splitting {
+    /// `sigma > 0`.
+    pub sigma: f64,
+    /// `alpha` in `(0, 2)`.
+    pub alpha: f64,
+}
+
+/// Builds the tables for `rho`, `split` and `iterations`.
+pub fn tables(
+    qp: &BlockedQp,
+    rho: f64,
+    split: Splitting,
+    iterations: u32,
+) -> Result<AdmmTables, MpcError> {
+    let Splitting { sigma, alpha } = split;
+    let ok = rho.is_finite()
+        && rho > 0.0
+        && sigma.is_finite()
+        && sigma > 0.0
+        && alpha > 0.0
+        && alpha < 2.0;
+    if !ok {
+        return Err(MpcError::Settings(format!(
+            "rho = {rho}, sigma = {sigma}, alpha = {alpha}: need rho > 0, sigma > 0, 0 < alpha < 2"
+        )));
+    }
+    let (nv, nr) = (qp.nv(), qp.nr());
+    let d: Vec<f64> = (0..nv)
+        .map(|i| {
+            let hii = qp.h[(i, i)];
+            if hii > 0.0 && hii.is_finite() {
+                1.0 / hii.sqrt()
+            } else {
+                1.0
+            }
         })
         .collect();
-    let e = (0..qp.nc)
-        .map(|i| {
-            let n2: f64 = (0..qp.nu)
-                .map(|j| (qp.stage_g[(i, j)] * d[j]).powi(2))
-                .sum();
-            if n2 > 0.0 {
+    let (a, _) = qp.rows();
+    let e: Vec<f64> = (0..nr)
+        .map(|r| {
+            let n2: f64 = (0..nv).map(|c| (a[(r, c)] * d[c]).powi(2)).sum();
+            if n2 > 0.0 && n2.is_finite() {
                 1.0 / n2.sqrt()
             } else {
                 1.0
             }
         })
         .collect();
-    (d, e)
-}
-
-/// Builds the tables for `rho`, `alpha`, `momentum`, `start` and
-/// `iterations`.
-pub fn tables(
-    qp: &CondensedQp,
-    rho: f64,
-    (alpha, momentum, start): (f64, f64, f64),
-    iterations: u32,
-) -> Result<AdmmTables, MpcError> {
-    let ok = rho.is_finite()
-        && rho > 0.0
-        && alpha > 0.0
-        && alpha < 2.0
-        && (0.0..1.0).contains(&momentum)
-        && start.is_finite()
-        && start >= 0.0;
-    if !ok {
-        return Err(MpcError::Settings(format!(
-            "rho = {rho}, alpha = {alpha}, momentum = {momentum}, start = {start}: need rho > 0, \
-             0 < alpha < 2, 0 <= momentum < 1, start >= 0"
-        )));
-    }
-    let (d, e) = scaling(qp);
-    let (nu, nc, nv) = (qp.nu, qp.nc, qp.nv());
-    let dv = |i: usize| d[i % nu];
-    let stage_rows = Mat::from_fn(nc, nu, |i, j| e[i] * qp.stage_g[(i, j)] * d[j]);
-    let stage_bounds: Vec<f64> = (0..nc).map(|i| e[i] * qp.stage_upper[i]).collect();
-    let h_scaled = Mat::from_fn(nv, nv, |r, c| dv(r) * qp.h[(r, c)] * dv(c));
-    let shifted = Mat::from_fn(nv, nv, |r, c| {
-        h_scaled[(r, c)] + if r == c { rho } else { 0.0 }
+    let a_s = Mat::from_fn(nr, nv, |r, c| e[r] * a[(r, c)] * d[c]);
+    let h_s = Mat::from_fn(nv, nv, |r, c| d[r] * qp.h[(r, c)] * d[c]);
+    let ata = dense::mul_tn(a_s.as_ref(), a_s.as_ref());
+    let kkt = Mat::from_fn(nv, nv, |r, c| {
+        h_s[(r, c)] + rho * ata[(r, c)] + if r == c { sigma } else { 0.0 }
     });
-    let lu = dense::Lu::new(shifted.as_ref()).map_err(|_| MpcError::NotPositiveDefinite)?;
-    let inv = dense::symmetrize(lu.inverse().as_ref());
-    let kkt_inverse = dense::scale(inv.as_ref(), rho);
-    let f_scaled = Mat::from_fn(nv, qp.nx, |r, c| dv(r) * qp.f[(r, c)]);
-    let state_gain = dense::scale(dense::mul(inv.as_ref(), f_scaled.as_ref()).as_ref(), -1.0);
-    let hlu = dense::Lu::new(h_scaled.as_ref()).map_err(|_| MpcError::NotPositiveDefinite)?;
-    let unconstrained_gain = dense::scale(hlu.solve(f_scaled.as_ref()).as_ref(), -1.0);
-    if !(dense::all_finite(kkt_inverse.as_ref())
-        && dense::all_finite(state_gain.as_ref())
-        && dense::all_finite(unconstrained_gain.as_ref()))
-    {
+    let lu = dense::Lu::new(kkt.as_ref()).map_err(|_| MpcError::NotPositiveDefinite)?;
+    let kkt_inverse = dense::symmetrize(lu.inverse().as_ref());
+    let signal_gain = Mat::from_fn(qp.signal_c.nrows(), nv, |r, c| qp.signal_c[(r, c)] * d[c]);
+    let nu = qp.nu;
+    let mut hessian_factor = Vec::with_capacity(qp.horizon() * nu * nu);
+    for j in 0..qp.horizon() {
+        let blk = Mat::from_fn(nu, nu, |r, c| h_s[(j * nu + r, j * nu + c)]);
+        let inv = dense::symmetrize(
+            dense::Lu::new(blk.as_ref())
+                .map_err(|_| MpcError::NotPositiveDefinite)?
+                .inverse()
+                .as_ref(),
+        );
+        let l = cholesky(&inv).ok_or(MpcError::NotPositiveDefinite)?;
+        hessian_factor.extend((0..nu * nu).map(|k| l[(k / nu, k % nu)]));
+    }
+    if !(dense::all_finite(kkt_inverse.as_ref()) && dense::all_finite(signal_gain.as_ref())) {
         return Err(MpcError::NonFinite {
             matrix: "ADMM tables",
         });
     }
-    let coupled = recognize_coupled(&stage_rows, &stage_bounds);
-    let input_blocks = input_blocks(&kkt_inverse, nu);
+    let rs = qp.state_h.len();
+    let penalty = if qp.hard || rs == 0 {
+        Vec::new()
+    } else {
+        (0..qp.horizon())
+            .flat_map(|j| (0..rs).map(move |i| j * qp.rows_per_block() + i))
+            .map(|r| qp.penalty / e[r])
+            .collect()
+    };
     Ok(AdmmTables {
         input_scale: d,
-        stage_rows,
-        stage_bounds,
-        coupled,
+        row_scale: e,
+        signal_gain,
         kkt_inverse,
-        input_blocks,
-        state_gain,
-        unconstrained_gain,
+        hessian_factor,
+        penalty,
         rho,
+        sigma,
         alpha,
-        momentum,
-        start,
         iterations,
+        infeasibility: 0.0,
     })
 }
 
-/// The finest split of the inputs into consecutive groups that the
-/// stage-major `m` (`N nu x N nu`) does not couple: a split between inputs
-/// `b - 1` and `b` is made when every entry of `m` between an input below
-/// `b` and one at or above it (any stages) is exactly zero. At a hover point
-/// the RoboFly's `M` splits into its three inputs: its `H` does not couple
-/// them, and the inverse of a matrix that is block diagonal under a
-/// permutation keeps the exact zeros (elimination never mixes the blocks).
-pub fn input_blocks(m: &Mat<f64>, nu: usize) -> Vec<usize> {
-    if nu == 0 {
-        return Vec::new();
-    }
-    let mut coupled = vec![vec![false; nu]; nu];
-    for r in 0..m.nrows() {
-        for c in 0..m.ncols() {
-            if m[(r, c)] != 0.0 {
-                coupled[r % nu][c % nu] = true;
-            }
+/// The lower Cholesky factor of the symmetric positive definite `m`.
+fn cholesky(m: &Mat<f64>) -> Option<Mat<f64>> {
+    let n = m.nrows();
+    let mut l = Mat::<f64>::zeros(n, n);
+    for j in 0..n {
+        let d = m[(j, j)] - (0..j).map(|k| l[(j, k)] * l[(j, k)]).sum::<f64>();
+        if !(d.is_finite() && d > 0.0) {
+            return None;
+        }
+        l[(j, j)] = d.sqrt();
+        for i in j + 1..n {
+            let s = m[(i, j)] - (0..j).map(|k| l[(i, k)] * l[(j, k)]).sum::<f64>();
+            l[(i, j)] = s / l[(j, j)];
         }
     }
-    let mut blocks = Vec::new();
-    let mut start = 0;
-    for b in 1..=nu {
-        let split = b == nu || (0..b).all(|i| (b..nu).all(|j| !coupled[i][j] && !coupled[j][i]));
-        if split {
-            blocks.push(b - start);
-            start = b;
-        }
-    }
-    blocks
+    Some(l)
 }
 
-/// Rows per panel of the runtime's blocks of `M`.
-pub const PANEL_ROWS: usize = 4;
-
 impl AdmmTables {
-    /// Inputs `nu` and horizon `N` of the tables.
-    fn dims(&self) -> (usize, usize) {
-        let nu = self.input_scale.len();
-        (nu, self.kkt_inverse.nrows().checked_div(nu).unwrap_or(0))
-    }
-
-    /// Stage-major index of input-major entry `p` (`p = j N + k` is input
-    /// `j` at stage `k`, the runtime's order).
-    fn stage_major(&self, p: usize) -> usize {
-        let (nu, n) = self.dims();
-        (p % n) * nu + p / n
-    }
-
-    /// `M`'s diagonal blocks as the runtime stores them (see
-    /// `gainsched_runtime::Mpc::kkt_inverse`): input-major, one block after
-    /// another, each as panels of [`PANEL_ROWS`] rows (the last one the
-    /// remaining rows), each panel column by column.
-    pub fn kkt_blocks(&self) -> Vec<f64> {
-        let (_, n) = self.dims();
-        let mut out = Vec::with_capacity(self.macs_per_iteration());
-        let mut at = 0;
-        for &n_b in &self.input_blocks {
-            let side = n_b * n;
-            let mut p0 = 0;
-            while p0 < side {
-                let k = PANEL_ROWS.min(side - p0);
-                for c in 0..side {
-                    for q in 0..k {
-                        let (row, col) = (at + p0 + q, at + c);
-                        out.push(self.kkt_inverse[(self.stage_major(row), self.stage_major(col))]);
-                    }
-                }
-                p0 += k;
-            }
-            at += side;
+    /// `S~` packed block-causally, as the runtime stores it.
+    pub fn signal_gain_packed(&self, qp: &BlockedQp) -> Vec<f64> {
+        let (ny, nu) = (qp.ny(), qp.nu);
+        let mut out = Vec::new();
+        for r in 0..self.signal_gain.nrows() {
+            let width = (r / ny + 1) * nu;
+            out.extend((0..width).map(|c| self.signal_gain[(r, c)]));
         }
         out
     }
 
-    /// The rows of the stage-major `m` (`N nu` rows) in input-major order.
-    pub fn input_major_rows(&self, m: &Mat<f64>) -> Mat<f64> {
-        Mat::from_fn(m.nrows(), m.ncols(), |p, c| m[(self.stage_major(p), c)])
+    /// Multiply-adds per iteration (the splitting matrix, `S~` twice, the
+    /// stage rows twice).
+    pub fn macs_per_iteration(&self, qp: &BlockedQp) -> usize {
+        let nv = qp.nv();
+        let n = qp.horizon();
+        let s = qp.ny() * qp.nu * n * (n + 1) / 2;
+        let rows = n * (qp.state_h.len() * qp.ns() + qp.input_b.len() * qp.nu);
+        nv * nv + 2 * s + 2 * rows
     }
 
-    /// Multiply-adds of `M`'s product per iteration: `sum_b (n_b N)^2`.
-    pub fn macs_per_iteration(&self) -> usize {
-        let (_, n) = self.dims();
-        self.input_blocks.iter().map(|b| (b * n) * (b * n)).sum()
+    /// Table entries (numbers) the runtime stores for these tables.
+    pub fn entries(&self, qp: &BlockedQp) -> usize {
+        let (nv, nx) = (qp.nv(), qp.nx);
+        nv * nv
+            + self.signal_gain_packed(qp).len()
+            + qp.signal_x.nrows() * nx
+            + self.row_scale.len()
+            + self.penalty.len()
+            + nv
+            + qp.nu * nx
+            + qp.state_g.nrows() * qp.ns()
+            + qp.state_h.len()
+            + self.hessian_factor.len()
     }
 }
 
 /// Runtime tables built in memory: what the generated module holds, in the
-/// same precision. `NX` may exceed the model's state count (zero padding,
-/// which changes no result bit: the padded terms add `+0`).
+/// same precision. The actuator rows are padded to `NC` as `0 u <= 1`
+/// (never active, so the final projection picks the same rows) and the QP
+/// reads only the first `nc` (`input_rows`).
 #[derive(Debug, Clone)]
-pub struct OwnedMpc<T, const NX: usize, const NU: usize, const NC: usize> {
-    x_trim: [T; NX],
+pub struct OwnedMpc<T, const NU: usize, const NC: usize> {
+    horizon: usize,
+    x_trim: Vec<T>,
     u_trim: [T; NU],
     constraints: InputConstraints<T, NU, NC>,
-    input_scale: [T; NU],
-    scaled_limits: InputConstraints<T, NU, NC>,
-    coupled: Option<CoupledParts<T, NU>>,
-    input_blocks: Vec<u8>,
+    input_rows: usize,
+    gain: Vec<T>,
+    input_scale: Vec<T>,
+    limited: Vec<u8>,
+    state_rows: Vec<T>,
+    state_bounds: Vec<T>,
+    input_slack: [T; NC],
+    row_scale: Vec<T>,
+    penalty: Vec<T>,
+    signal_gain: Vec<T>,
+    signal_state: Vec<T>,
     kkt_inverse: Vec<T>,
-    state_gain: Vec<T>,
-    unconstrained_gain: Vec<T>,
+    hessian_factor: Vec<T>,
     settings: AdmmSettings<T>,
-    horizon: usize,
-    nx: usize,
+    dims: (usize, usize, usize, usize),
 }
 
-/// A [`Coupled`] in the table precision, owning its pieces.
-#[derive(Debug, Clone)]
-struct CoupledParts<T, const NU: usize> {
-    reflected: [bool; NU],
-    centre: [T; NU],
-    lower: [T; NU],
-    weight: [T; NU],
-    pieces: Vec<Piece<T>>,
+fn row_major<T: FromF64>(m: &Mat<f64>) -> Vec<T> {
+    (0..m.nrows())
+        .flat_map(|r| (0..m.ncols()).map(move |c| (r, c)))
+        .map(|(r, c)| T::from_f64(m[(r, c)]))
+        .collect()
 }
 
-impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, NX, NU, NC> {
+impl<T: FromF64 + Scalar, const NU: usize, const NC: usize> OwnedMpc<T, NU, NC> {
     /// Rounds the tables to `T`. Fails when the dimensions do not fit
-    /// (`nx > NX`, `nu` other than `NU`, `nc > NC`).
-    ///
-    /// Rows past `nc` are padded as `0 u <= 1` in both the absolute and the
-    /// scaled limits: such a row is never violated by a finite point, so the
-    /// projections never pick it and perform the same operations on the
-    /// other rows as with exactly `nc` rows (the results are the same bits
-    /// as the generated module's, whose row count is exact). One compiled
-    /// instance then serves every row count, as the padding of the states
-    /// to `NX` does for the state count.
+    /// (`nu` other than `NU`, more than `NC` actuator rows, more than 255
+    /// states).
     pub fn new(
-        qp: &CondensedQp,
+        qp: &BlockedQp,
         t: &AdmmTables,
         x_trim: &[f64],
         u_trim: &[f64],
         limits: Limits<'_>,
     ) -> Result<Self, MpcError> {
-        if qp.nx > NX || qp.nu != NU || qp.nc > NC || x_trim.len() != qp.nx {
+        let nc = qp.input_b.len();
+        if qp.nu != NU || nc == 0 || nc > NC || qp.nx > 255 || x_trim.len() != qp.nx {
             return Err(MpcError::Settings(format!(
-                "runtime tables of {NX} states, {NU} inputs, {NC} rows cannot hold {} x {} x {}",
-                qp.nx, qp.nu, qp.nc
+                "runtime tables of {NU} inputs and {NC} rows cannot hold {} x {} x {nc}",
+                qp.nx, qp.nu
             )));
         }
         let c = T::from_f64;
-        let mut xt = [T::ZERO; NX];
-        for (o, v) in xt.iter_mut().zip(x_trim) {
+        let mut input_slack = [T::ONE; NC];
+        for (o, v) in input_slack.iter_mut().zip(&qp.input_b) {
             *o = c(*v);
         }
-        let arr = |v: &dyn Fn(usize) -> f64| -> [T; NU] { core::array::from_fn(|j| c(v(j))) };
-        let nv = qp.nv();
-        let padded = |m: &Mat<f64>| {
-            let m = t.input_major_rows(m);
-            let mut out = vec![T::ZERO; nv * NX];
-            for r in 0..nv {
-                for j in 0..qp.nx {
-                    out[r * NX + j] = c(m[(r, j)]);
-                }
-            }
-            out
-        };
-        let input_blocks = t
-            .input_blocks
+        let limited = qp
+            .limited
             .iter()
-            .map(|&b| u8::try_from(b))
+            .map(|&i| u8::try_from(i))
             .collect::<Result<Vec<u8>, _>>()
-            .map_err(|_| MpcError::Settings(format!("{NU} inputs: at most 255 per block")))?;
+            .map_err(|_| MpcError::Settings("a limited state index above 255".into()))?;
         Ok(Self {
-            x_trim: xt,
-            u_trim: arr(&|j| u_trim[j]),
+            horizon: qp.horizon(),
+            x_trim: x_trim.iter().map(|v| c(*v)).collect(),
+            u_trim: core::array::from_fn(|j| c(u_trim[j])),
             constraints: padded_rows(limits.g, limits.h),
-            input_scale: arr(&|j| t.input_scale[j]),
-            scaled_limits: padded_rows(&t.stage_rows, &t.stage_bounds),
-            coupled: t.coupled.as_ref().map(|k| CoupledParts {
-                reflected: core::array::from_fn(|j| k.reflected[j]),
-                centre: arr(&|j| k.centre[j]),
-                lower: arr(&|j| k.lower[j]),
-                weight: arr(&|j| k.weight[j]),
-                pieces: k.pieces_in(),
-            }),
-            input_blocks,
-            kkt_inverse: t.kkt_blocks().into_iter().map(c).collect(),
-            state_gain: padded(&t.state_gain),
-            unconstrained_gain: padded(&t.unconstrained_gain),
+            input_rows: nc,
+            gain: row_major(&qp.k),
+            input_scale: t.input_scale.iter().map(|v| c(*v)).collect(),
+            limited,
+            state_rows: row_major(&qp.state_g),
+            state_bounds: qp.state_h.iter().map(|v| c(*v)).collect(),
+            input_slack,
+            row_scale: t.row_scale.iter().map(|v| c(*v)).collect(),
+            penalty: t.penalty.iter().map(|v| c(*v)).collect(),
+            signal_gain: t.signal_gain_packed(qp).into_iter().map(c).collect(),
+            signal_state: row_major(&qp.signal_x),
+            kkt_inverse: row_major(&t.kkt_inverse),
+            hessian_factor: t.hessian_factor.iter().map(|v| c(*v)).collect(),
             settings: AdmmSettings {
                 rho: c(t.rho),
+                inv_rho: c(1.0 / t.rho),
+                sigma: c(t.sigma),
                 alpha: c(t.alpha),
-                momentum: c(t.momentum),
-                start: c(t.start),
                 iterations: t.iterations,
+                infeasibility: c(t.infeasibility),
             },
-            horizon: qp.horizon,
-            nx: qp.nx,
+            dims: (qp.nv(), qp.nr(), qp.horizon() * qp.ny(), qp.nx),
         })
     }
 
     /// The runtime's view of these tables.
-    pub fn mpc(&self) -> Mpc<'_, T, NX, NU, NC> {
+    pub fn mpc(&self) -> Mpc<'_, T, NU, NC> {
         Mpc {
             format_version: gainsched_runtime::FORMAT_VERSION,
             horizon: self.horizon,
-            x_trim: self.x_trim,
+            x_trim: &self.x_trim,
             u_trim: self.u_trim,
             constraints: self.constraints,
-            input_scale: self.input_scale,
-            scaled_limits: self.scaled_limits,
-            coupled: self.coupled.as_ref().map(|k| CoupledBox {
-                reflected: k.reflected,
-                centre: k.centre,
-                lower: k.lower,
-                weight: k.weight,
-                pieces: &k.pieces,
-            }),
-            input_blocks: &self.input_blocks,
+            input_rows: self.input_rows,
+            gain: &self.gain,
+            input_scale: &self.input_scale,
+            limited: &self.limited,
+            state_rows: &self.state_rows,
+            state_bounds: &self.state_bounds,
+            input_slack: self.input_slack,
+            row_scale: &self.row_scale,
+            penalty: &self.penalty,
+            signal_gain: &self.signal_gain,
+            signal_state: &self.signal_state,
             kkt_inverse: &self.kkt_inverse,
-            state_gain: &self.state_gain,
-            unconstrained_gain: &self.unconstrained_gain,
+            hessian_factor: &self.hessian_factor,
             settings: self.settings,
         }
     }
@@ -372,29 +336,43 @@ impl<T: FromF64, const NX: usize, const NU: usize, const NC: usize> OwnedMpc<T, 
     }
 }
 
-/// ADMM memory on the heap, for any horizon (host tools).
+/// ADMM memory on the heap, for any size (host tools).
 #[derive(Debug, Clone, Default)]
 pub struct VecMemory<T> {
-    t: Vec<T>,
-    t_prev: Vec<T>,
+    x: Vec<T>,
+    xt: Vec<T>,
+    rhs: Vec<T>,
     z: Vec<T>,
-    r: Vec<T>,
-    vt: Vec<T>,
-    w: Vec<T>,
+    y: Vec<T>,
+    zt: Vec<T>,
+    upper: Vec<T>,
+    signals: Vec<T>,
+    dx: Vec<T>,
+    active: Vec<u16>,
+    basis: Vec<T>,
+    gram: Vec<T>,
+    lambda: Vec<T>,
     warm: bool,
 }
 
 impl<T: Scalar> VecMemory<T> {
-    /// Cold memory for `nv` variables.
-    pub fn new(nv: usize) -> Self {
-        let zeros = || vec![T::ZERO; nv];
+    /// Cold memory for `nv` variables, `nr` rows, `ns` signals, `nx` states.
+    pub fn new(nv: usize, nr: usize, ns: usize, nx: usize) -> Self {
+        let zeros = |n| vec![T::ZERO; n];
         Self {
-            t: zeros(),
-            t_prev: zeros(),
-            z: zeros(),
-            r: zeros(),
-            vt: zeros(),
-            w: zeros(),
+            x: zeros(nv),
+            xt: zeros(nv),
+            rhs: zeros(nv),
+            z: zeros(nr),
+            y: zeros(nr),
+            zt: zeros(nr),
+            upper: zeros(nr),
+            signals: zeros(ns),
+            dx: zeros(nx),
+            active: vec![0; nv],
+            basis: zeros(nv * nv),
+            gram: zeros(nv * nv),
+            lambda: zeros(nv),
             warm: false,
         }
     }
@@ -408,38 +386,45 @@ impl<T: Scalar> VecMemory<T> {
 impl<T> AdmmMemory<T> for VecMemory<T> {
     fn parts(&mut self) -> AdmmParts<'_, T> {
         AdmmParts {
-            t: &mut self.t,
-            t_prev: &mut self.t_prev,
+            x: &mut self.x,
+            xt: &mut self.xt,
+            rhs: &mut self.rhs,
             z: &mut self.z,
-            r: &mut self.r,
-            vt: &mut self.vt,
-            w: &mut self.w,
+            y: &mut self.y,
+            zt: &mut self.zt,
+            upper: &mut self.upper,
+            signals: &mut self.signals,
+            dx: &mut self.dx,
+            active: &mut self.active,
+            basis: &mut self.basis,
+            gram: &mut self.gram,
+            lambda: &mut self.lambda,
             warm: &mut self.warm,
         }
     }
 }
 
-/// Receives `(k, u0_k)`: the projected first input after iteration `k`.
-pub type Observer<'a> = &'a mut dyn FnMut(u32, &[f64]);
+/// Receives `(k, u0_k, c_k)`: the projected first input and the plan's
+/// corrections (`N nu`, input units) after iteration `k`.
+pub type Observer<'a> = &'a mut dyn FnMut(u32, &[f64], &[f64]);
 
-/// One runtime ADMM solve, seen from the host in `f64`.
+/// One runtime ADMM call, seen from the host in `f64`.
 #[derive(Debug, Clone)]
 pub struct AdmmRun {
-    /// The returned first input (absolute, projected), input units.
+    /// The returned input (absolute, projected), input units.
     pub u0: Vec<f64>,
-    /// The predicted input sequence `u_trim + D v_k` (absolute, unprojected
-    /// beyond the first stage), `N` rows of `nu`.
-    pub sequence: Vec<Vec<f64>>,
-    /// The runtime's outcome.
+    /// The plan's corrections `D x`, `N` rows of `nu` (empty without a
+    /// plan).
+    pub plan: Vec<Vec<f64>>,
+    /// The runtime's outcome (`iterations` 0 for [`AdmmRunner::apply`]).
     pub solve: MpcSolve,
 }
 
 /// The runtime's ADMM over in-memory tables, for any dimension the host
-/// supports (object safe, so that the CLI can pick the size at run time).
+/// supports (object safe, so that tools can pick the size at run time).
 pub trait AdmmRunner: Send + Sync {
     /// Solves from `x`, `x_ref` (model units) with `mem` (warm start
-    /// carried); `observe(k, u0_k)` receives the projected first input after
-    /// every iteration `k` when given.
+    /// carried); `observe` receives every iteration when given.
     fn run(
         &self,
         x: &[f64],
@@ -447,11 +432,14 @@ pub trait AdmmRunner: Send + Sync {
         mem: &mut HostMemory,
         observe: Option<Observer<'_>>,
     ) -> AdmmRun;
+    /// The input between solves: the LQR plus the plan's first correction,
+    /// projected (`Mpc::apply`).
+    fn apply(&self, x: &[f64], x_ref: &[f64], mem: &mut HostMemory) -> AdmmRun;
     /// A cold memory of the right size and precision.
     fn memory(&self) -> HostMemory;
 }
 
-/// [`VecMemory`] of the table precision, as a run-time-sized runner needs it.
+/// [`VecMemory`] of the table precision.
 #[derive(Debug, Clone)]
 pub enum HostMemory {
     /// `f32` tables.
@@ -471,15 +459,15 @@ impl HostMemory {
 }
 
 /// A table precision the host runner supports.
-pub trait MemoryOf: FromF64 {
+pub trait MemoryOf: FromF64 + Scalar {
     /// Cold memory of this precision.
-    fn cold(nv: usize) -> HostMemory;
+    fn cold(nv: usize, nr: usize, ns: usize, nx: usize) -> HostMemory;
     /// The memory of this precision inside `m`, if it is one.
     fn of(m: &mut HostMemory) -> Option<&mut VecMemory<Self>>;
 }
 impl MemoryOf for f32 {
-    fn cold(nv: usize) -> HostMemory {
-        HostMemory::F32(VecMemory::new(nv))
+    fn cold(nv: usize, nr: usize, ns: usize, nx: usize) -> HostMemory {
+        HostMemory::F32(VecMemory::new(nv, nr, ns, nx))
     }
     fn of(m: &mut HostMemory) -> Option<&mut VecMemory<f32>> {
         match m {
@@ -489,8 +477,8 @@ impl MemoryOf for f32 {
     }
 }
 impl MemoryOf for f64 {
-    fn cold(nv: usize) -> HostMemory {
-        HostMemory::F64(VecMemory::new(nv))
+    fn cold(nv: usize, nr: usize, ns: usize, nx: usize) -> HostMemory {
+        HostMemory::F64(VecMemory::new(nv, nr, ns, nx))
     }
     fn of(m: &mut HostMemory) -> Option<&mut VecMemory<f64>> {
         match m {
@@ -500,9 +488,35 @@ impl MemoryOf for f64 {
     }
 }
 
-impl<T: MemoryOf, const NX: usize, const NU: usize, const NC: usize> AdmmRunner
-    for OwnedMpc<T, NX, NU, NC>
-{
+impl<T: MemoryOf, const NU: usize, const NC: usize> OwnedMpc<T, NU, NC> {
+    fn inputs(x: &[f64], x_ref: &[f64]) -> (Vec<T>, Vec<T>) {
+        (
+            x.iter().map(|v| T::from_f64(*v)).collect(),
+            x_ref.iter().map(|v| T::from_f64(*v)).collect(),
+        )
+    }
+
+    fn plan(&self, mem: &mut VecMemory<T>) -> Vec<Vec<f64>> {
+        let mpc = self.mpc();
+        (0..self.horizon)
+            .filter_map(|j| mpc.planned_correction(mem, j))
+            .map(|c| c.iter().map(|v| v.to_f64()).collect())
+            .collect()
+    }
+}
+
+fn invalid(nu: usize) -> AdmmRun {
+    AdmmRun {
+        u0: vec![f64::NAN; nu],
+        plan: Vec::new(),
+        solve: MpcSolve {
+            status: Status::INVALID_TABLE,
+            iterations: 0,
+        },
+    }
+}
+
+impl<T: MemoryOf, const NU: usize, const NC: usize> AdmmRunner for OwnedMpc<T, NU, NC> {
     fn run(
         &self,
         x: &[f64],
@@ -511,106 +525,99 @@ impl<T: MemoryOf, const NX: usize, const NU: usize, const NC: usize> AdmmRunner
         mut observe: Option<Observer<'_>>,
     ) -> AdmmRun {
         let mpc = self.mpc();
-        let mut xs = [T::ZERO; NX];
-        let mut rs = [T::ZERO; NX];
-        for (o, v) in xs.iter_mut().zip(x.iter().take(self.nx)) {
-            *o = T::from_f64(*v);
-        }
-        for (o, v) in rs.iter_mut().zip(x_ref.iter().take(self.nx)) {
-            *o = T::from_f64(*v);
-        }
-        let mut u = [T::ZERO; NU];
+        let (xs, rs) = Self::inputs(x, x_ref);
         let Some(m) = T::of(mem) else {
-            return AdmmRun {
-                u0: vec![f64::NAN; NU],
-                sequence: Vec::new(),
-                solve: MpcSolve {
-                    status: Status::INVALID_TABLE,
-                    iterations: 0,
-                },
-            };
+            return invalid(NU);
         };
+        let mut u = [T::ZERO; NU];
         let solve = match observe.as_mut() {
             None => mpc.solve(&xs, &rs, m, &mut u),
             Some(f) => {
-                let mut obs = |k: u32, du0: &[T; NU]| {
+                let d: Vec<f64> = self.input_scale.iter().map(|v| v.to_f64()).collect();
+                let mut obs = |k: u32, du0: &[T; NU], plan: &[T]| {
                     let p = self.project(du0);
                     let p64: [f64; NU] = core::array::from_fn(|j| p[j].to_f64());
-                    f(k, &p64)
+                    let c: Vec<f64> = plan.iter().zip(&d).map(|(x, s)| x.to_f64() * s).collect();
+                    f(k, &p64, &c)
                 };
                 mpc.solve_observed(&xs, &rs, m, &mut u, Some(&mut obs))
             }
         };
-        let sequence = (0..self.horizon)
-            .filter_map(|k| mpc.predicted_input(m, k))
-            .map(|s| s.iter().map(|v| v.to_f64()).collect())
-            .collect();
         AdmmRun {
             u0: u.iter().map(|v| v.to_f64()).collect(),
-            sequence,
+            plan: self.plan(m),
             solve,
         }
     }
 
+    fn apply(&self, x: &[f64], x_ref: &[f64], mem: &mut HostMemory) -> AdmmRun {
+        let mpc = self.mpc();
+        let (xs, rs) = Self::inputs(x, x_ref);
+        let Some(m) = T::of(mem) else {
+            return invalid(NU);
+        };
+        let mut u = [T::ZERO; NU];
+        let status = mpc.apply(&xs, &rs, m, &mut u);
+        AdmmRun {
+            u0: u.iter().map(|v| v.to_f64()).collect(),
+            plan: self.plan(m),
+            solve: MpcSolve {
+                status,
+                iterations: 0,
+            },
+        }
+    }
+
     fn memory(&self) -> HostMemory {
-        T::cold(self.horizon * NU)
+        let (nv, nr, ns, nx) = self.dims;
+        T::cold(nv, nr, ns, nx)
     }
 }
 
-/// Largest state count the run-time-sized host runner supports.
-pub const MAX_NX: usize = 16;
-/// Largest input count the host runner supports (that of the closed form's
-/// check, [`crate::limits::MAX_NU`]).
-pub const MAX_NU: usize = crate::limits::MAX_NU;
-/// Largest constraint row count the host runner supports.
-pub const MAX_NC: usize = 10;
-
-fn for_nu<T: MemoryOf, const NU: usize>(
-    qp: &CondensedQp,
-    t: &AdmmTables,
-    x_trim: &[f64],
-    u_trim: &[f64],
-    limits: Limits<'_>,
-) -> Result<Box<dyn AdmmRunner>, MpcError> {
-    // no rows: the runtime refuses such tables (`INVALID_TABLE`), so the
-    // host refuses them too rather than run padded ones
-    if qp.nc == 0 || qp.nc > MAX_NC {
-        return Err(MpcError::TooLarge {
-            nx: qp.nx,
-            nu: qp.nu,
-            nc: qp.nc,
-        });
-    }
-    Ok(Box::new(OwnedMpc::<T, MAX_NX, NU, MAX_NC>::new(
-        qp, t, x_trim, u_trim, limits,
-    )?))
-}
+/// Largest input count the host runner supports.
+pub const MAX_NU: usize = 8;
+/// Largest actuator row count the host runner supports.
+pub const MAX_NC: usize = 16;
 
 /// The runtime's ADMM over `t`, in precision `T`, for the QP's dimensions
-/// (at most [`MAX_NX`] states, [`MAX_NU`] inputs, [`MAX_NC`] rows).
+/// (any state count up to 255 and horizon; at most [`MAX_NU`] inputs and
+/// [`MAX_NC`] actuator rows).
 pub fn runner<T: MemoryOf>(
-    qp: &CondensedQp,
+    qp: &BlockedQp,
     t: &AdmmTables,
     x_trim: &[f64],
     u_trim: &[f64],
     limits: Limits<'_>,
 ) -> Result<Box<dyn AdmmRunner>, MpcError> {
-    if qp.nx > MAX_NX {
-        return Err(MpcError::TooLarge {
-            nx: qp.nx,
-            nu: qp.nu,
-            nc: qp.nc,
-        });
+    let nc = qp.input_b.len();
+    let too_large = || MpcError::TooLarge {
+        nx: qp.nx,
+        nu: qp.nu,
+        nc,
+    };
+    if nc == 0 || nc > MAX_NC || qp.nx > 255 {
+        return Err(too_large());
+    }
+    fn boxed<T: MemoryOf, const NU: usize>(
+        qp: &BlockedQp,
+        t: &AdmmTables,
+        x_trim: &[f64],
+        u_trim: &[f64],
+        limits: Limits<'_>,
+    ) -> Result<Box<dyn AdmmRunner>, MpcError> {
+        Ok(Box::new(OwnedMpc::<T, NU, MAX_NC>::new(
+            qp, t, x_trim, u_trim, limits,
+        )?))
     }
     match qp.nu {
-        1 => for_nu::<T, 1>(qp, t, x_trim, u_trim, limits),
-        2 => for_nu::<T, 2>(qp, t, x_trim, u_trim, limits),
-        3 => for_nu::<T, 3>(qp, t, x_trim, u_trim, limits),
-        4 => for_nu::<T, 4>(qp, t, x_trim, u_trim, limits),
-        _ => Err(MpcError::TooLarge {
-            nx: qp.nx,
-            nu: qp.nu,
-            nc: qp.nc,
-        }),
+        1 => boxed::<T, 1>(qp, t, x_trim, u_trim, limits),
+        2 => boxed::<T, 2>(qp, t, x_trim, u_trim, limits),
+        3 => boxed::<T, 3>(qp, t, x_trim, u_trim, limits),
+        4 => boxed::<T, 4>(qp, t, x_trim, u_trim, limits),
+        5 => boxed::<T, 5>(qp, t, x_trim, u_trim, limits),
+        6 => boxed::<T, 6>(qp, t, x_trim, u_trim, limits),
+        7 => boxed::<T, 7>(qp, t, x_trim, u_trim, limits),
+        8 => boxed::<T, 8>(qp, t, x_trim, u_trim, limits),
+        _ => Err(too_large()),
     }
 }

@@ -4,7 +4,8 @@
 //! ([`MpcDesign::export_qp`], format [`QP_FORMAT`]).
 
 use super::admm::AdmmRun;
-use super::host::HostSolution;
+use super::host::{HostSolution, HostSolver};
+use super::predict::RowKind;
 use super::tune;
 use super::{MpcDesign, MpcError};
 use crate::spec::Spec;
@@ -12,7 +13,7 @@ use serde_json::{json, Value};
 
 /// The `format` of [`MpcDesign::export_qp`]'s document (read by
 /// `tests/python/check_osqp.py`).
-pub const QP_FORMAT: &str = "gainsched-mpc-qp/1";
+pub const QP_FORMAT: &str = "gainsched-mpc-qp/2";
 
 /// Seed of the exported instances (differs from the tuning seed, so the
 /// export tests states the tuning never saw).
@@ -41,7 +42,7 @@ pub struct Comparison<'a> {
     pub x_ref: Vec<f64>,
     /// Clarabel's solution.
     pub host: HostSolution,
-    /// Clarabel's input sequence, absolute, one row per stage.
+    /// Clarabel's corrections, one row per block.
     pub clarabel: Vec<Vec<f64>>,
     /// The runtime's ADMM solve.
     pub admm: AdmmRun,
@@ -49,13 +50,6 @@ pub struct Comparison<'a> {
     pub lqr: Vec<f64>,
     /// Whether the LQR input satisfies the limits.
     pub lqr_within_limits: bool,
-}
-
-/// Deviations `flat` (`N nu`) as absolute stages of `nu` inputs.
-fn stages(flat: &[f64], u_trim: &[f64]) -> Vec<Vec<f64>> {
-    flat.chunks(u_trim.len())
-        .map(|c| c.iter().zip(u_trim).map(|(d, t)| d + t).collect())
-        .collect()
 }
 
 /// A matrix as an array of rows.
@@ -73,6 +67,13 @@ impl MpcDesign {
         })
     }
 
+    /// Clarabel's first input for `dx0`, absolute.
+    pub fn first_input(&self, host: &HostSolution) -> Vec<f64> {
+        (0..self.qp.nu)
+            .map(|j| self.u_trim[j] + host.du0[j])
+            .collect()
+    }
+
     /// Solves the MPC from the initial state `x0` (model units; reference:
     /// the trim) with Clarabel and with the runtime's ADMM, and computes
     /// the LQR's input.
@@ -80,7 +81,7 @@ impl MpcDesign {
         let x_ref = self.x_trim.clone();
         let dx0: Vec<f64> = x0.iter().zip(&x_ref).map(|(a, b)| a - b).collect();
         let host = self.host_solve(&dx0).map_err(SolveError::Clarabel)?;
-        let clarabel = stages(&host.du, &self.u_trim);
+        let clarabel = host.c.chunks(self.qp.nu).map(<[f64]>::to_vec).collect();
         let run = self.runner().map_err(SolveError::Runner)?;
         let mut mem = run.memory();
         let admm = run.run(x0, &x_ref, &mut mem, None);
@@ -98,70 +99,96 @@ impl MpcDesign {
     }
 
     /// `samples` QP instances for other solvers, as one JSON document of
-    /// format [`QP_FORMAT`]: the QP `1/2 U'HU + q'U`, `l <= CU <= u`
-    /// (every `l` is null: `-inf`), the design's trim, limits and ADMM
-    /// settings, and per instance the initial state, its linear term `q`,
-    /// and Clarabel's and the ADMM's solutions. The states are sampled
-    /// deterministically ([`tune::sample_states`]) with a seed of their own.
+    /// format [`QP_FORMAT`]: the QP `minimize 1/2 c'Hc + penalty sum_(r in
+    /// soft) max(0, A_r c - b_r)` subject to `A_r c <= b_r` on the other
+    /// rows, with `b = bounds - E dx0` per instance; the first input is
+    /// `u_trim + c_0 - K dx0`. With the design's trim, limits, LQR gain and
+    /// ADMM settings, and per instance the initial state, `b`, and
+    /// Clarabel's and the ADMM's answers. The states are the tuning's kind
+    /// (hard and easy ones, [`tune::samples`]) with a seed of their own.
     pub fn export_qp(&self, spec: &Spec, samples: usize) -> Result<Value, SolveError> {
-        let states = tune::sample_states(&self.qp, &self.lqr.k, &self.lqr.p, samples, EXPORT_SEED);
+        let inp = tune::TuneInput {
+            qp: &self.qp,
+            p: &self.lqr.p,
+            x_trim: &self.x_trim,
+            u_trim: &self.u_trim,
+            limits: self.limits(),
+            precision: self.precision,
+        };
+        let (refs, _) = tune::samples(&inp, samples, self.tuning.tolerance, EXPORT_SEED)
+            .map_err(SolveError::Clarabel)?;
         let run = self.runner().map_err(SolveError::Runner)?;
-        let mut instances = Vec::with_capacity(states.len());
-        for dx0 in &states {
+        let host = HostSolver::new(&self.qp);
+        let (a, e) = self.qp.rows();
+        let mut instances = Vec::with_capacity(refs.len());
+        for r in &refs {
+            let dx0 = &r.dx;
             let x0: Vec<f64> = self.x_trim.iter().zip(dx0).map(|(a, b)| a + b).collect();
-            let q = self.qp.linear_term(dx0);
-            let host = self.host_solve(dx0).map_err(SolveError::Clarabel)?;
+            let sol = host
+                .solve(dx0, &self.x_trim)
+                .map_err(SolveError::Clarabel)?;
             let mut mem = run.memory();
             let admm = run.run(&x0, &self.x_trim, &mut mem, None);
-            let admm_du: Vec<f64> = admm
-                .sequence
+            let state_active = sol
+                .active
                 .iter()
-                .flat_map(|s| s.iter().zip(&self.u_trim).map(|(u, t)| u - t))
-                .collect();
+                .any(|&row| self.qp.kind(row) == RowKind::State);
             instances.push(json!({
                 "x0": x0,
                 "dx0": dx0,
-                "q": q,
+                "b": host.rhs(dx0, &self.x_trim),
+                "state_active": state_active,
                 "clarabel": {
-                    "status": host.detail,
-                    "dU": host.du,
-                    "u0": (0..self.qp.nu).map(|j| self.u_trim[j] + host.du[j]).collect::<Vec<_>>(),
+                    "status": sol.detail,
+                    "c": sol.c,
+                    "u0": self.first_input(&sol),
+                    "objective": sol.objective,
+                    "state_violation": sol.state_violation,
                 },
                 "admm": {
-                    "dU": admm_du,
                     "u0": admm.u0,
+                    "plan": admm.plan,
                     "iterations": admm.solve.iterations,
                     "status": format!("{:?}", admm.solve.status),
                 },
             }));
         }
+        let soft: Vec<usize> = (0..self.qp.nr()).filter(|&r| self.qp.soft(r)).collect();
+        let state_rows: Vec<usize> = (0..self.qp.nr())
+            .filter(|&r| self.qp.kind(r) == RowKind::State)
+            .collect();
         let t = &self.tuning;
         Ok(json!({
             "format": QP_FORMAT,
             "spec": spec.file.display().to_string(),
             "point": self.label,
-            "horizon": self.qp.horizon,
+            "blocks": self.qp.blocks,
+            "every": self.every,
             "nx": self.qp.nx,
             "nu": self.qp.nu,
-            "nc": self.qp.nc,
             "states": spec.states,
             "inputs": spec.inputs,
             "H": rows(&self.qp.h),
-            "C": rows(&self.qp.c),
-            "l": vec![Value::Null; self.qp.nz()],
-            "u": self.qp.upper,
+            "A": rows(&a),
+            "E": rows(&e),
+            "K": rows(&self.lqr.k),
+            "soft": soft,
+            "state_rows": state_rows,
+            "penalty": self.qp.penalty,
             "x_ref": self.x_trim,
             "u_trim": self.u_trim,
             "input_constraints": { "G": rows(&self.g), "h": self.h },
             "admm": {
                 "rho": t.rho,
-                "momentum": self.admm.momentum,
-                "start": self.admm.start,
+                "sigma": self.admm.sigma,
                 "alpha": self.admm.alpha,
                 "iterations": t.iterations,
                 "tolerance": t.tolerance,
+                "state_tolerance": t.state_tolerance,
                 "worst_error": t.worst_error,
                 "median_error": t.median_error,
+                "worst_state_excess": t.worst_state_excess,
+                "hard_share": t.hard as f64 / t.samples.max(1) as f64,
                 "precision": format!("{:?}", self.precision).to_lowercase(),
             },
             "instances": instances,
@@ -171,30 +198,32 @@ impl MpcDesign {
 
 impl Comparison<'_> {
     /// The comparison as one JSON object (`gainsched mpc --json`): `spec`
-    /// (its file, as given), `point`, `horizon`, `inputs`, `x0`, `x_ref`,
+    /// (its file, as given), `point`, `blocks`, `inputs`, `x0`, `x_ref`,
     /// and per solver (`clarabel`, `admm`, `lqr`) the first input `u0`,
-    /// with the solvers' sequences `U` (one row per stage), status and
-    /// iterations, the ADMM's `rho` and `tolerance`, and whether the LQR's
-    /// input is `within_limits`.
+    /// with the solvers' plans `C` (corrections, one row per block), status
+    /// and iterations, the ADMM's `rho` and `tolerance`, and whether the
+    /// LQR's input is `within_limits`.
     pub fn to_json(&self, spec: &Spec) -> Value {
         let d = self.design;
         let t = &d.tuning;
         json!({
             "spec": spec.file.display().to_string(),
             "point": d.label,
-            "horizon": d.qp.horizon,
+            "blocks": d.qp.blocks,
             "inputs": spec.inputs,
             "x0": self.x0,
             "x_ref": self.x_ref,
             "clarabel": {
-                "u0": self.clarabel.first(),
-                "U": self.clarabel,
+                "u0": d.first_input(&self.host),
+                "C": self.clarabel,
                 "status": self.host.status.name(),
                 "iterations": self.host.iterations,
+                "objective": self.host.objective,
+                "state_violation": self.host.state_violation,
             },
             "admm": {
                 "u0": self.admm.u0,
-                "U": self.admm.sequence,
+                "C": self.admm.plan,
                 "iterations": self.admm.solve.iterations,
                 "status": format!("{:?}", self.admm.solve.status),
                 "rho": t.rho,

@@ -1,51 +1,32 @@
-//! Condensed MPC with input limits at one operating point of a spec.
+//! The MPC at one operating point of a spec: input limits, soft or hard
+//! state limits, move blocks.
 //!
 //! # Formulation
-//! At the operating point (trim `x_trim`, `u_trim`; discrete model
-//! `x+ = A x + B u` in deviations from the trim, from the exact Jacobians and
-//! a zero-order hold at the spec's rate) the MPC over `N` stages is
-//!
-//! ```text
-//! minimize   sum_{k=0}^{N-1} (x_k' Q x_k + du_k' R du_k) + x_N' P x_N
-//! subject to x_{k+1} = A x_k + B du_k,   x_0 = dx0 = x - x_ref,
-//!            G (u_trim + du_k) <= h      for k = 0 .. N-1,
-//! ```
-//!
-//! with `P` the solution of the DARE for `(A, B, Q, R)`: the cost-to-go of
-//! the LQR beyond the horizon, so that without active limits the MPC's first
-//! input is exactly the LQR's `u_trim - K dx0` (Bellman's principle; tested).
-//! Boxes are rows of `G` (a `[lo, hi]` bound is `u_j <= hi`, `-u_j <= -lo`).
-//!
-//! Condensing eliminates the states: with `X = [x_1; ...; x_N] = Phi dx0 +
-//! Gamma U`, `Phi = [A; A^2; ...; A^N]`, `Gamma` block lower triangular with
-//! blocks `Gamma_ij = A^(i-j) B` (`j <= i`), `Qbar = blkdiag(Q, ..., Q, P)`,
-//! `Rbar = blkdiag(R, ..., R)`, half the cost is, up to a constant,
-//!
-//! ```text
-//! 1/2 U' H U + q' U,    H = Gamma' Qbar Gamma + Rbar,    q = F dx0,    F = Gamma' Qbar Phi,
-//! ```
-//!
-//! and the limits are `C U <= b` with `C = blkdiag(G, ..., G)` and `b` the
-//! stage bound `h - G u_trim` repeated (`>= 0`, since the trim is feasible,
-//! so `U = 0` is always feasible and the QP always has a solution). In the
-//! issue's `l <= C U <= u` form every `l` is `-inf`. `H` is positive definite
-//! because `R` is.
+//! At the operating point (trim `x_trim`, `u_trim`; the control tick's model
+//! `x+ = A x + B du` in deviations from the trim, from the exact Jacobians
+//! and a zero-order hold at the spec's rate), the MPC minimizes the LQR's
+//! own cost over the horizon with the DARE solution `P` as terminal cost,
+//! subject to the actuator limits and the state limits. It chooses
+//! corrections to the LQR, `du = c - K x`, held over move blocks; the cost
+//! is then `x0'P x0 + sum_j m_j c_j' W c_j` (see [`predict`] for the
+//! derivation), so without an active limit `c = 0` and the first input is
+//! exactly the LQR's `u_trim - K dx0`, whatever the blocks.
 //!
 //! # Solvers
-//! - host: [`host::HostSolver`] (Clarabel, `f64`, tolerances `1e-10`);
-//! - target: `gainsched_runtime::Mpc` (ADMM, fixed iterations, table
+//! - host: [`host::HostSolver`] (Clarabel, `f64`, tolerances `1e-10`, with
+//!   soft rows as an exact penalty and an active-set polish);
+//! - target: `gainsched_runtime::Mpc` (OSQP's ADMM, fixed iterations, table
 //!   precision) over [`admm::AdmmTables`], whose `rho` and iteration count
-//!   [`tune::tune`] chooses offline against Clarabel.
+//!   [`tune::tune`] chooses offline against Clarabel on states that test
+//!   it.
 //!
 //! [`json`] compares the three answers (Clarabel, ADMM, LQR) for one state
 //! and exports sampled instances for other solvers (`gainsched mpc`).
 
 pub mod admm;
-pub mod condense;
 pub mod host;
 pub mod json;
 pub mod predict;
-pub mod soft;
 pub mod tune;
 
 use crate::design::point::{
@@ -56,11 +37,9 @@ use crate::limits::Limits;
 use crate::model::Model;
 use crate::spec::{ModelSpec, MpcConfig, Precision, Spec};
 use admm::{runner, AdmmRunner, AdmmTables};
-use condense::{condense, CondensedQp, QpData};
 use faer::Mat;
 use host::{HostSolution, HostSolver, HostStatus};
 use predict::{blocked, BlockedData, BlockedQp};
-use soft::SoftSolver;
 use tune::{tune, TuneInput, Tuning};
 
 /// Why an MPC could not be built or solved. `Display` is one line.
@@ -72,8 +51,8 @@ pub enum MpcError {
         /// Spec file.
         file: String,
     },
-    /// The horizon is zero.
-    #[error("the MPC horizon must be at least 1")]
+    /// The horizon is zero, or a block is.
+    #[error("the MPC needs at least one block, each of at least one tick")]
     Horizon,
     /// A matrix has the wrong shape.
     #[error("matrix {matrix} is {}x{} but must be {}x{}", got.0, got.1, expected.0, expected.1)]
@@ -97,13 +76,6 @@ pub enum MpcError {
         /// Row of `G`.
         row: usize,
     },
-    /// The target's solver cannot run this MPC yet.
-    #[error(
-        "the target's MPC solver handles input limits over one-tick stages only so far: a spec \
-         with [mpc.state_limits], mpc.blocks or mpc.every flies on the host (gainsched simulate, \
-         mpc-clarabel) and generates no MPC tables"
-    )]
-    TargetSolver,
     /// The trim state violates a state limit.
     #[error("the trim state at the MPC's operating point violates the state limit {row}")]
     TrimExcluded {
@@ -141,9 +113,8 @@ pub enum MpcError {
     Tuning(String),
     /// Dimensions beyond what the host runner is compiled for.
     #[error(
-        "the host ADMM runner supports up to {} states, {} inputs and {} constraint rows; \
+        "the host ADMM runner supports up to 255 states, {} inputs and {} actuator rows; \
          this MPC has {nx}, {nu}, {nc}",
-        admm::MAX_NX,
         admm::MAX_NU,
         admm::MAX_NC
     )]
@@ -188,11 +159,9 @@ pub struct MpcDesign {
     pub b_d: Mat<f64>,
     /// The LQR for the MPC's weights (its `P` is the terminal weight).
     pub lqr: RiccatiSolution,
-    /// The condensed QP.
-    pub qp: CondensedQp,
-    /// The blocked QP in the corrections of the pre-stabilized loop, with
-    /// the state rows (see [`predict`]).
-    pub blocked: BlockedQp,
+    /// The QP in the corrections of the pre-stabilized loop, with the state
+    /// rows (see [`predict`]).
+    pub qp: BlockedQp,
     /// Control ticks between solves.
     pub every: usize,
     /// The ADMM tables.
@@ -244,47 +213,10 @@ impl MpcDesign {
             .collect()
     }
 
-    /// Clarabel's solution for the initial deviation `dx0`.
+    /// Clarabel's solution for the initial deviation `dx0` (reference: the
+    /// trim).
     pub fn host_solve(&self, dx0: &[f64]) -> Result<HostSolution, MpcError> {
-        HostSolver::new(&self.qp).solve(&self.qp.linear_term(dx0))
-    }
-}
-
-/// The host's MPC of a spec: the operating point and the blocked QP with
-/// its state rows, solved by Clarabel ([`soft::SoftSolver`]).
-#[derive(Debug, Clone)]
-pub struct HostMpc {
-    /// Operating point label.
-    pub label: String,
-    /// Trim state.
-    pub x_trim: Vec<f64>,
-    /// Trim input.
-    pub u_trim: Vec<f64>,
-    /// The control tick's `A_d` (deviations from the trim).
-    pub a_d: Mat<f64>,
-    /// The control tick's `B_d`.
-    pub b_d: Mat<f64>,
-    /// The LQR of the MPC's weights at the control rate: the loop the MPC
-    /// corrects, and what it reduces to without an active limit.
-    pub lqr: RiccatiSolution,
-    /// The QP.
-    pub blocked: BlockedQp,
-    /// Control ticks between solves.
-    pub every: usize,
-    /// Absolute actuator limits `G`.
-    pub g: Mat<f64>,
-    /// Absolute actuator limits `h`.
-    pub h: Vec<f64>,
-}
-
-impl HostMpc {
-    /// `true` when the target's ADMM solves this MPC: no state limits,
-    /// blocks of one tick, a solve every tick (the target's solver for
-    /// state rows and move blocks is not built yet).
-    pub fn target_ready(&self) -> bool {
-        self.blocked.state_h.is_empty()
-            && self.blocked.blocks.iter().all(|m| *m == 1)
-            && self.every == 1
+        HostSolver::new(&self.qp).solve(dx0, &self.x_trim)
     }
 }
 
@@ -341,26 +273,18 @@ fn section(spec: &Spec) -> Result<&MpcConfig, MpcError> {
     })
 }
 
-/// The host's MPC of `spec` (its `[mpc]` section; `horizon` replaces the
-/// blocks by that many one-tick blocks solved every tick): operating point,
-/// LQR, blocked QP, and the automatic penalty of soft state rows.
-pub fn design_host(spec: &Spec, horizon: Option<usize>) -> Result<HostMpc, MpcError> {
+/// Builds the MPC of `spec` (its `[mpc]` section; `blocks` replaces the
+/// spec's move blocks, solved every `blocks[0]` ticks): operating point,
+/// exact linearization, zero-order hold, DARE, the blocked QP with the
+/// automatic penalty of soft state rows, and the ADMM's tuning.
+pub fn design(spec: &Spec, blocks: Option<&[usize]>) -> Result<MpcDesign, MpcError> {
     let cfg = section(spec)?;
-    let (label, op) = operating_point(spec, cfg)?;
-    host_of(spec, cfg, horizon, label, &op)
-}
-
-fn host_of(
-    spec: &Spec,
-    cfg: &MpcConfig,
-    horizon: Option<usize>,
-    label: String,
-    op: &OperatingPoint,
-) -> Result<HostMpc, MpcError> {
-    let (blocks, every) = match horizon {
-        Some(n) => (vec![1; n], 1),
+    let (blocks, every) = match blocks {
+        Some(b) if b.is_empty() || b.contains(&0) => return Err(MpcError::Horizon),
+        Some(b) => (b.to_vec(), b[0]),
         None => (cfg.blocks.clone(), cfg.every),
     };
+    let (label, op) = operating_point(spec, cfg)?;
     let c = &spec.constraints;
     let mut data = BlockedData {
         a: &op.design_a,
@@ -384,56 +308,12 @@ fn host_of(
         };
         qp = blocked(&data)?;
     }
-    Ok(HostMpc {
-        label,
-        x_trim: op.trim.x.clone(),
-        u_trim: op.trim.u.clone(),
-        a_d: op.design_a.clone(),
-        b_d: op.design_b.clone(),
-        lqr: op.lqr.clone(),
-        blocked: qp,
-        every,
-        g: c.g.clone(),
-        h: c.h.clone(),
-    })
-}
-
-/// Builds the MPC of `spec` (its `[mpc]` section), with the horizon
-/// replaced by `horizon` when given: operating point, exact linearization,
-/// zero-order hold, DARE for the terminal weight, condensing, ADMM tuning.
-/// Specs with state limits or move blocks fail with
-/// [`MpcError::TargetSolver`]: they fly on the host only
-/// ([`design_host`]).
-pub fn design(spec: &Spec, horizon: Option<usize>) -> Result<MpcDesign, MpcError> {
-    let cfg = section(spec)?;
-    let (label, op) = operating_point(spec, cfg)?;
-    let host = host_of(spec, cfg, horizon, label.clone(), &op)?;
-    if !host.target_ready() {
-        return Err(MpcError::TargetSolver);
-    }
-    let horizon = host.blocked.horizon();
-    let (x_trim, u_trim, a_d, b_d, lqr) = (op.trim.x, op.trim.u, op.design_a, op.design_b, op.lqr);
-    let c = &spec.constraints;
-    let qp = condense(
-        &QpData {
-            a: &a_d,
-            b: &b_d,
-            q: &cfg.q,
-            r: &cfg.r,
-            p: &lqr.p,
-            g: &c.g,
-            h: &c.h,
-            u_trim: &u_trim,
-        },
-        horizon,
-    )?;
     let (admm, tuning) = tune(
         &TuneInput {
             qp: &qp,
-            k: &lqr.k,
-            p: &lqr.p,
-            x_trim: &x_trim,
-            u_trim: &u_trim,
+            p: &op.lqr.p,
+            x_trim: &op.trim.x,
+            u_trim: &op.trim.u,
             limits: Limits { g: &c.g, h: &c.h },
             precision: spec.precision,
         },
@@ -442,14 +322,13 @@ pub fn design(spec: &Spec, horizon: Option<usize>) -> Result<MpcDesign, MpcError
     Ok(MpcDesign {
         label,
         point: cfg.point.clone(),
-        x_trim,
-        u_trim,
-        a_d,
-        b_d,
-        lqr,
+        x_trim: op.trim.x,
+        u_trim: op.trim.u,
+        a_d: op.design_a,
+        b_d: op.design_b,
+        lqr: op.lqr,
         qp,
-        blocked: host.blocked,
-        every: host.every,
+        every,
         admm,
         tuning,
         precision: spec.precision,
@@ -478,7 +357,7 @@ fn auto_penalty(
 ) -> Result<f64, MpcError> {
     let mut h = hard.clone();
     h.hard = true;
-    let solver = SoftSolver::new(&h);
+    let solver = HostSolver::new(&h);
     let states = predict::sample_states(hard, &lqr.p, samples, tune::TUNING_SEED);
     let mut worst: f64 = 0.0;
     for dx in &states {

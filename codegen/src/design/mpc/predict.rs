@@ -417,7 +417,8 @@ pub const LEVELS: [f64; 16] = [
 /// scaled by `1/sqrt(P_ii)` so that every state carries comparable cost),
 /// each scaled so that the LQR's predicted trajectory reaches one of the
 /// [`LEVELS`] of the slack of its worst row (actuator or state, at the
-/// trim). Deterministic for a seed.
+/// trim), keeping those whose own state satisfies the state limits.
+/// Deterministic for a seed.
 pub fn sample_states(qp: &BlockedQp, p: &Mat<f64>, count: usize, seed: u64) -> Vec<Vec<f64>> {
     let mut rng = crate::rng::SplitMix::new(seed);
     let scale: Vec<f64> = (0..qp.nx)
@@ -448,8 +449,24 @@ pub fn sample_states(qp: &BlockedQp, p: &Mat<f64>, count: usize, seed: u64) -> V
             continue;
         }
         let level = LEVELS[s % LEVELS.len()];
+        let dx: Vec<f64> = dir.iter().map(|d| d * level / t).collect();
+        // the state itself inside the state limits: the robot flies inside
+        // the region the limits describe (a state outside is a recovery
+        // that no plan avoids, not a test of the solver)
+        let inside = (0..qp.state_h.len()).all(|i| {
+            let v: f64 = qp
+                .limited
+                .iter()
+                .enumerate()
+                .map(|(k, &j)| qp.state_g[(i, k)] * dx[j])
+                .sum();
+            v <= qp.state_slack[i]
+        });
+        if !inside {
+            continue;
+        }
         s += 1;
-        out.push(dir.iter().map(|d| d * level / t).collect());
+        out.push(dx);
     }
     out
 }
