@@ -111,7 +111,11 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
     /// the most negative dropped, up to [`REFINE`] times: a few steps of a
     /// primal-dual active-set method from the ADMM's guess.
     pub(super) fn polish(&self, p: &mut AdmmParts<'_, T>, d: &MpcDims) -> bool {
-        if self.hessian_factor.len() != self.horizon * NU * NU || d.ny > MAX_SIGNALS {
+        // rows are held as u16 indices: beyond, the polish does not run
+        if self.hessian_factor.len() != self.horizon * NU * NU
+            || d.ny > MAX_SIGNALS
+            || d.nr > usize::from(u16::MAX)
+        {
             return false;
         }
         let soft = !self.penalty.is_empty();

@@ -118,6 +118,9 @@ pub struct Reference {
     pub violation: f64,
     /// Clarabel's largest multiplier.
     pub multiplier: f64,
+    /// Clarabel's first input is farther than the tolerance from the
+    /// projected LQR input (set by [`samples`]).
+    pub hard: bool,
 }
 
 /// The inputs the tuning needs besides the QP.
@@ -169,6 +172,7 @@ pub fn references(inp: &TuneInput<'_>, states: &[Vec<f64>]) -> Result<Vec<Refere
                     .any(|&r| inp.qp.kind(r) == super::predict::RowKind::State),
                 violation: sol.state_violation,
                 multiplier: sol.multipliers.iter().fold(0.0f64, |m, v| m.max(*v)),
+                hard: false,
             })
         })
         .collect()
@@ -208,7 +212,7 @@ pub fn samples(
     let want_hard = count.div_ceil(2);
     for round in 0..4u64 {
         let states = sample_states(inp.qp, inp.p, 2 * count, seed.wrapping_add(round));
-        for r in references(inp, &states)? {
+        for mut r in references(inp, &states)? {
             let beyond = !inp.qp.hard
                 && !inp.qp.state_h.is_empty()
                 && r.multiplier > inp.qp.penalty / super::PENALTY_MARGIN;
@@ -219,6 +223,7 @@ pub fn samples(
             let x: Vec<f64> = inp.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
             let clipped = lqr.apply(&x, inp.x_trim, &mut lqr.memory()).u0;
             if inf_dist(&clipped, &r.u0) > tolerance {
+                r.hard = true;
                 hard.push(r);
             } else {
                 easy.push(r);
@@ -413,7 +418,6 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
             cfg.tolerance
         )));
     }
-    let (mut worst_error, mut worst_state_excess) = worst(&c, k);
     // Verification on an independent sample set, VERIFY times as large:
     // the polish makes the error discrete (a right guess of the active set
     // is exact, a wrong one may be volts off), and a sample-based worst
@@ -455,10 +459,9 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
         // envelope: 44 iterations verified on 800 states still left 1 of
         // 1000 fresh ones 0.42 V off; 50 and 80 left none)
         k = (k + k.div_ceil(2)).min(kmax);
-        let at_k = evaluate(rho, &refs)?;
-        (worst_error, worst_state_excess) = worst(&at_k, k);
     }
-    let c = evaluate(rho, &refs)?;
+    // the finalist's curves run to max_iterations: read them at the count
+    let (worst_error, worst_state_excess) = worst(&c, k);
     if cfg.iterations.is_some()
         && (worst_error > cfg.tolerance || worst_state_excess > state_tolerance)
     {
@@ -472,17 +475,7 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
     let mut errs: Vec<f64> = c.iter().map(|e| e[k as usize - 1].0).collect();
     errs.sort_by(f64::total_cmp);
     let lqr_share = |f: &dyn Fn(&Reference) -> bool| refs.iter().filter(|r| f(r)).count();
-    let hard = {
-        // recount against the tolerance (the sample selection's criterion)
-        let lqr_tables = tables(inp.qp, 1.0, split, 1)?;
-        let lqr = inp.runner(&lqr_tables)?;
-        refs.iter()
-            .filter(|r| {
-                let x: Vec<f64> = inp.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
-                inf_dist(&lqr.apply(&x, inp.x_trim, &mut lqr.memory()).u0, &r.u0) > cfg.tolerance
-            })
-            .count()
-    };
+    let hard = lqr_share(&|r| r.hard);
     let mut t = tables(inp.qp, rho, split, k)?;
     t.infeasibility = if inp.qp.hard {
         // the state tolerance in the scaled rows' units (the largest row
