@@ -137,7 +137,7 @@ pub static SCHEDULE: gainsched_runtime::Schedule<f32, NX, NU, NS, NC> = gainsche
     }),
 };
 const _: () = {
-    assert!(gainsched_runtime::FORMAT_VERSION == 3, "generated for table format 3");
+    assert!(gainsched_runtime::FORMAT_VERSION == 4, "generated for table format 4");
     assert!(AXIS_U.len() == NODES, "grid size");
     assert!(SCHEDULE.layout_ok(), "table lengths match the grid");
     let mut rest: &[f32] = &AXIS_U;

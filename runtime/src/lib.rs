@@ -69,5 +69,5 @@ pub use validate::ScheduleError;
 /// Version of the table format emitted by `gainsched-codegen`; generated
 /// modules assert at compile time that it equals theirs. Format 3: the MPC
 /// is a QP in the corrections to the LQR over move blocks, with state rows
-/// (see [`Mpc`]).
-pub const FORMAT_VERSION: u32 = 3;
+/// (see [`Mpc`]). Format 4: its signal gain `S~` is stored by columns.
+pub const FORMAT_VERSION: u32 = 4;

@@ -8,11 +8,9 @@
 # prints the flash/RAM split, the instructions per call and the MPC's
 # instructions per second of flight (tests/firmware/report.py). Fails on any
 # differing result, on a QEMU failure or timeout, on an image over 64 KB of
-# flash or 8 KB of RAM, and on a scheduled LQR step over 1,500 instructions.
-# The MPC's budget (solves per second x a cold solve with limits active
-# <= 100 M instructions per second) is printed, and an MPC over it is
-# reported as OVER BUDGET on stdout and stderr; it fails the run only with
-# GAINSCHED_MPC_BUDGET=fail.
+# flash or 8 KB of RAM, on a scheduled LQR step over 1,500 instructions,
+# and on an MPC over its budget (solves per second x a cold solve with
+# limits active <= 100 M instructions per second).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 

@@ -20,17 +20,13 @@ The MPC's budget is per second of flight: (solves per second) x (instructions
 of a cold solve with limits active) <= 100 million, with solves per second =
 rate / MPC_EVERY (125 for the envelope: 1 kHz, a solve every 8 ticks). The
 worst measured cold solve whose status has LIMITED or STATE_LIMITED (and not
-FALLBACK) counts. An MPC over that budget is printed as such,
-on stdout and stderr, but does not fail the run unless
-GAINSCHED_MPC_BUDGET=fail is set (the image and its results are still
-checked).
+FALLBACK) counts; an MPC over that budget fails the run.
 
 The counts are exact, not timings: the same image executes the same
 instructions on every run and every host, so the budget checks are
 deterministic.
 """
 
-import os
 import re
 import struct
 import sys
@@ -300,7 +296,7 @@ def main():
         ("MPC tables (MPC_* statics and MPC)", f["mpc_tables"]),
         ("other code (main, test harness, fmt, semihosting, cortex-m-rt, builtins)", f["other_code"]),
         ("other read-only data (test vectors, strings, fmt tables)", f["other_rodata"]),
-        ("vector table (cortex-m-rt default: 16 + 240 entries)", f["vector_table"]),
+        ("vector table (16 exceptions + the board's 32 interrupts)", f["vector_table"]),
     ]
     for label, b in rows:
         print(f"  {label:<84} {b:>7}")
@@ -387,7 +383,7 @@ def main():
         f"({solves_per_s:g} x {worst:,.0f}), over the budget of {MPC_RATE_BUDGET / 1e6:,.0f} M "
         f"(x{mpc_rate / MPC_RATE_BUDGET:.2f}; a cold solve would need <= {MPC_RATE_BUDGET / solves_per_s:,.0f})"
     )
-    if not mpc_ok and os.environ.get("GAINSCHED_MPC_BUDGET") == "fail":
+    if not mpc_ok:
         bad.append(mpc_msg)
     if bad:
         fail("; ".join(bad))
@@ -395,14 +391,7 @@ def main():
         f"within budget: flash {f['flash']} <= {FLASH_BUDGET}, RAM {f['ram']} <= {RAM_BUDGET}, "
         f"LQR steps < {LQR_BUDGET:,} instructions"
     )
-    if not mpc_ok:
-        print(f"MPC OVER BUDGET: {mpc_msg}")
-        print(
-            f"report.py: WARNING: MPC OVER BUDGET: {mpc_msg} (not a failure unless GAINSCHED_MPC_BUDGET=fail)",
-            file=sys.stderr,
-        )
-    else:
-        print(f"MPC within budget: {mpc_rate / 1e6:,.1f} M <= {MPC_RATE_BUDGET / 1e6:,.0f} M instructions per second")
+    print(f"MPC within budget: {mpc_rate / 1e6:,.1f} M <= {MPC_RATE_BUDGET / 1e6:,.0f} M instructions per second")
 
 
 if __name__ == "__main__":

@@ -40,6 +40,19 @@ mod vectors;
 /// from one tick to the next. Only `main` takes it.
 static mut MPC_WORKSPACE: schedule::MpcWorkspace = schedule::MpcWorkspace::new();
 
+/// The board's interrupt vectors (cortex-m-rt's "device" feature): QEMU's
+/// mps2-an386 has 32 external interrupts (hw/arm/mps2.c, `num-irq`); the
+/// image enables none, so all are `DefaultHandler`. cortex-m-rt's generic
+/// table has 240, 832 bytes of flash more.
+#[link_section = ".vector_table.interrupts"]
+#[no_mangle]
+pub static __INTERRUPTS: [unsafe extern "C" fn(); 32] = [DefaultHandler; 32];
+
+extern "C" {
+    /// cortex-m-rt's default handler (an endless loop unless overridden).
+    fn DefaultHandler();
+}
+
 #[entry]
 fn main() -> ! {
     // SAFETY: the only reference to MPC_WORKSPACE, taken once: `main` runs

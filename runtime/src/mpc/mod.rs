@@ -47,9 +47,11 @@
 //! Every call runs exactly [`AdmmSettings::iterations`] iterations in a fixed
 //! order. Per iteration: `NV^2` multiply-adds for `K`; for the block-causal
 //! `S~` (`ny` signals per block), twice `ny NU N (N + 1) / 2`; for the stage
-//! rows, twice `N (rs ns + nc NU)`; and `O(NR)` element operations. Once
-//! per call: `N ny nx`. No data-dependent branch but the proximal maps and
-//! the final projection.
+//! rows, twice `N (rs ns + nc NU)`, in one pass with the proximal maps and
+//! the next `A~'(rho z - y)` ([`Mpc::rows_prox`]); and `O(NR)` element
+//! operations. Once per call: `N ny nx`. No data-dependent branch but the
+//! proximal maps and the final projection. The products keep the order of
+//! their additions fixed (`kernels`), whatever their unrolling.
 //!
 //! # Starts
 //! Every solve starts cold, `x = 0` (the LQR), `y = 0`, `z` the bounds'
@@ -143,8 +145,9 @@ pub struct Mpc<'a, T, const NU: usize, const NC: usize> {
     /// `mu~` of the soft state rows (`N rs`, block-major); empty when the
     /// state rows are hard.
     pub penalty: &'a [T],
-    /// `S~`, block-causal: block `j`'s `ny` rows over the first `(j + 1)
-    /// NU` variables, row-major, block after block.
+    /// `S~`, block-causal (block `j`'s `ny` rows over the first `(j + 1)
+    /// NU` variables), stored by columns: column `c`, of block `i = c /
+    /// NU`, holds its rows `i ny` to `N ny - 1`, column after column.
     pub signal_gain: &'a [T],
     /// `T`, `N ny x nx`, row-major.
     pub signal_state: &'a [T],
@@ -190,6 +193,9 @@ pub struct AdmmParts<'w, T> {
     pub upper: &'w mut [T],
     /// Scratch `N ny`: signals.
     pub signals: &'w mut [T],
+    /// Scratch `N ny`: `A~'(rho z - y)` in signal space, from one
+    /// iteration to the next.
+    pub back: &'w mut [T],
     /// Scratch `nx`: `dx`.
     pub dx: &'w mut [T],
     /// Polish: the active rows (`NV`).
@@ -230,6 +236,7 @@ pub struct AdmmWorkspace<
     zt: [T; NR],
     upper: [T; NR],
     signals: [T; NS],
+    back: [T; NS],
     dx: [T; NX],
     active: [u16; NV],
     basis: [T; NVV],
@@ -259,6 +266,7 @@ impl<
             zt: [T::ZERO; NR],
             upper: [T::ZERO; NR],
             signals: [T::ZERO; NS],
+            back: [T::ZERO; NS],
             dx: [T::ZERO; NX],
             active: [0; NV],
             basis: [T::ZERO; NVV],
@@ -307,6 +315,7 @@ impl<
             zt: &mut self.zt,
             upper: &mut self.upper,
             signals: &mut self.signals,
+            back: &mut self.back,
             dx: &mut self.dx,
             active: &mut self.active,
             basis: &mut self.basis,
@@ -486,6 +495,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             && p.zt.len() == d.nr
             && p.upper.len() == d.nr
             && p.signals.len() == d.ns
+            && p.back.len() == d.ns
             && p.dx.len() == d.nx
             && p.active.len() == d.nv
             && p.lambda.len() == d.nv
@@ -525,24 +535,23 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         }
         let s = &self.settings;
         let one_minus = T::ONE - s.alpha;
+        // `back` carries A~'(rho z - y) from one iteration to the next (the
+        // fused row pass writes it); the first from the cold start
+        self.feedback(&mut p, &d);
         for k in 1..=s.iterations {
-            for ((w, z), y) in p.zt.iter_mut().zip(p.z.iter()).zip(p.y.iter()) {
-                *w = s.rho * *z - *y;
-            }
-            self.rows_transposed(p.zt, p.signals, &d);
             for (r, xi) in p.rhs.iter_mut().zip(p.x.iter()) {
                 *r = s.sigma * *xi;
             }
-            causal_transposed(self.signal_gain, p.signals, d.ny, NU, p.rhs);
+            causal_transposed(self.signal_gain, p.back, d.ny, NU, p.rhs);
             mat_vec(self.kkt_inverse, p.rhs, p.xt);
             causal(self.signal_gain, p.xt, d.ny, NU, p.signals);
-            self.rows(p.signals, p.zt, &d);
             for (xi, ti) in p.x.iter_mut().zip(p.xt.iter()) {
                 *xi = s.alpha * *ti + one_minus * *xi;
             }
-            self.prox(p.z, p.y, p.zt, p.upper, &d);
+            self.rows_prox(p.signals, p.back, p.z, p.y, p.upper, &d);
             if let Some(f) = observe.as_mut() {
                 // what a solve of k iterations returns: polished or not
+                // (the polish's scratch leaves x, z, y and `back` alone)
                 if self.polish(&mut p, &d) {
                     f(k, &self.first_deviation(p.xt, &lqr), p.xt);
                 } else {
@@ -692,6 +701,15 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             *o = *di * *xi;
         }
         Some(out)
+    }
+
+    /// `back = A~'(rho z - y)` in signal space (`zt` is scratch).
+    fn feedback(&self, p: &mut AdmmParts<'_, T>, d: &MpcDims) {
+        let rho = self.settings.rho;
+        for ((w, z), y) in p.zt.iter_mut().zip(p.z.iter()).zip(p.y.iter()) {
+            *w = rho * *z - *y;
+        }
+        self.rows_transposed(p.zt, p.back, d);
     }
 
     /// `-K dx`.

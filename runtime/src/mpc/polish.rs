@@ -24,7 +24,7 @@
 //! NU` for `B`, `|W|^2 NV / 2` for `B B'`, `|W|^3 / 6` for the factor, and
 //! one row product of `A~` for the checks.
 
-use super::kernels::causal;
+use super::kernels::{axpy, causal, causal_transposed, dot};
 use super::{AdmmParts, Mpc, MpcDims};
 use crate::scalar::Scalar;
 
@@ -54,33 +54,38 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                 *gk = e * *v;
             }
         }
-        // S~_j rows start after the earlier blocks' ny (k + 1) NU entries
-        let width = (j + 1) * NU;
-        let start = d.ny * NU * (j * (j + 1) / 2);
-        let Some(block) = self.signal_gain.get(start..start + d.ny * width) else {
-            return;
-        };
-        for (gk, srow) in g.iter().take(d.ny).zip(block.chunks_exact(width)) {
-            for (o, sv) in out.iter_mut().zip(srow) {
-                *o += *gk * *sv;
+        // S~ by columns: column c of block i <= j holds rows i ny .., so
+        // block j's rows start (j - i) ny into it
+        let gj = g.get(..d.ny).unwrap_or(&[]);
+        let mut rest = self.signal_gain;
+        for (c, o) in out.iter_mut().enumerate().take((j + 1) * NU) {
+            let i = c / NU;
+            let len = (self.horizon - i) * d.ny;
+            let Some((col, tail)) = rest.split_at_checked(len) else {
+                return;
+            };
+            rest = tail;
+            if let Some(rows) = col.get((j - i) * d.ny..(j - i + 1) * d.ny) {
+                *o = super::kernels::dot(gj, rows);
             }
         }
     }
 
     /// `out = L' v` block by block (`L` lower triangular, row-major per
-    /// block).
+    /// block): entry `c` adds `L_rc v_r` for `r = c, c + 1, ...` in order.
     fn factor_transposed(&self, v: &[T], out: &mut [T]) {
         for ((o, vb), l) in out
             .chunks_exact_mut(NU)
             .zip(v.chunks_exact(NU))
             .zip(self.hessian_factor.chunks_exact(NU * NU))
         {
-            for (c, oc) in o.iter_mut().enumerate() {
-                let mut acc = T::ZERO;
-                for (r, vr) in vb.iter().enumerate().skip(c) {
-                    acc += l.get(r * NU + c).copied().unwrap_or(T::ZERO) * *vr;
+            for oc in o.iter_mut() {
+                *oc = T::ZERO;
+            }
+            for (r, (lrow, vr)) in l.chunks_exact(NU).zip(vb).enumerate() {
+                for (oc, lrc) in o.iter_mut().zip(lrow).take(r + 1) {
+                    *oc += *lrc * *vr;
                 }
-                *oc = acc;
             }
         }
     }
@@ -92,12 +97,8 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             .zip(v.chunks_exact(NU))
             .zip(self.hessian_factor.chunks_exact(NU * NU))
         {
-            for (r, or) in o.iter_mut().enumerate() {
-                let mut acc = T::ZERO;
-                for (c, vc) in vb.iter().enumerate().take(r + 1) {
-                    acc += l.get(r * NU + c).copied().unwrap_or(T::ZERO) * *vc;
-                }
-                *or = acc;
+            for (r, (or, lrow)) in o.iter_mut().zip(l.chunks_exact(NU)).enumerate() {
+                *or = dot(lrow.get(..=r).unwrap_or(&[]), vb);
             }
         }
     }
@@ -106,10 +107,13 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
     /// polished plan into `p.xt` and returns `true` when it is the QP's
     /// solution; otherwise `false` (`p.xt`, `p.rhs`, `p.zt`, `p.signals`
     /// and the polish buffers are scratch either way; `x`, `z`, `y` are not
-    /// touched). When the guess misses a row (it is violated) or holds one
-    /// too many (a negative multiplier), the most violated row is added or
-    /// the most negative dropped, up to [`REFINE`] times: a few steps of a
-    /// primal-dual active-set method from the ADMM's guess.
+    /// touched). When the guess misses a row (it is violated), holds one
+    /// too many (a negative multiplier) or one the others imply (a zero
+    /// pivot of `B B'`: degenerate vertices, such as the apex of RoboFly's
+    /// `|dA| + |Vo|` diamond, hold more rows than inputs), the most violated
+    /// row is added, the most negative or the dependent one dropped, up to
+    /// [`REFINE`] times: a few steps of a primal-dual active-set method from
+    /// the ADMM's guess.
     pub(super) fn polish(&self, p: &mut AdmmParts<'_, T>, d: &MpcDims) -> bool {
         // rows are held as u16 indices: beyond, the polish does not run
         if self.hessian_factor.len() != self.horizon * NU * NU
@@ -119,15 +123,37 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             return false;
         }
         let soft = !self.penalty.is_empty();
-        // W: the rows on their bound (the soft rows beyond it are V)
-        let mut nw = 0usize;
-        for (r, (zr, ur)) in p.z.iter().zip(p.upper.iter()).enumerate() {
+        // V: the soft rows beyond their bound, zt = mu~ on them; g = A~_V'
+        // mu~ and s = L' g (into rhs, for every attempt)
+        for (r, ((zr, ur), w)) in
+            p.z.iter()
+                .zip(p.upper.iter())
+                .zip(p.zt.iter_mut())
+                .enumerate()
+        {
             let beyond = soft && r % d.rpb < d.rs && *zr > *ur;
-            if !beyond && *zr >= *ur {
+            *w = if beyond { self.mu(r, d) } else { T::ZERO };
+        }
+        self.rows_transposed(p.zt, p.signals, d);
+        p.xt.fill(T::ZERO);
+        causal_transposed(self.signal_gain, p.signals, d.ny, NU, p.xt);
+        self.factor_transposed(p.xt, p.rhs);
+        // W: the rows on their bound, with their rows b_k = L' a_k of B
+        let nv = d.nv;
+        let mut nw = 0usize;
+        for r in 0..d.nr {
+            let (Some(zr), Some(ur)) = (p.z.get(r).copied(), p.upper.get(r).copied()) else {
+                return false;
+            };
+            let beyond = soft && r % d.rpb < d.rs && zr > ur;
+            if !beyond && zr >= ur {
                 let Some(slot) = p.active.get_mut(nw) else {
                     return false;
                 };
                 *slot = r as u16;
+                if !self.basis_row(r, nw, p, d) {
+                    return false;
+                }
                 nw += 1;
             }
         }
@@ -140,7 +166,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                     if nw >= p.active.len() {
                         return false;
                     }
-                    // keep W sorted
+                    // keep W sorted; B's rows move with it
                     let at = p
                         .active
                         .iter()
@@ -152,9 +178,13 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                         if let Some(o) = p.active.get_mut(k + 1) {
                             *o = v;
                         }
+                        move_row(p.basis, nv, k, k + 1);
                     }
                     if let Some(o) = p.active.get_mut(at) {
                         *o = r as u16;
+                    }
+                    if !self.basis_row(r, at, p, d) {
+                        return false;
                     }
                     nw += 1;
                 }
@@ -164,6 +194,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                         if let Some(o) = p.active.get_mut(i) {
                             *o = v;
                         }
+                        move_row(p.basis, nv, i + 1, i);
                     }
                     nw -= 1;
                 }
@@ -173,90 +204,76 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         false
     }
 
-    /// One polish with the rows `p.active[..nw]` held at their bound.
+    /// `mu~` of row `r` (zero for rows that are not soft state rows).
+    fn mu(&self, r: usize, d: &MpcDims) -> T {
+        let (j, i) = (r / d.rpb, r % d.rpb);
+        if !self.penalty.is_empty() && i < d.rs {
+            self.penalty.get(j * d.rs + i).copied().unwrap_or(T::ZERO)
+        } else {
+            T::ZERO
+        }
+    }
+
+    /// `b_k = L' a_r` into row `k` of `p.basis` (`p.xt` is scratch).
+    fn basis_row(&self, r: usize, k: usize, p: &mut AdmmParts<'_, T>, d: &MpcDims) -> bool {
+        let nv = d.nv;
+        self.row_of(r, p.xt, d);
+        let Some(b_k) = p.basis.get_mut(k * nv..(k + 1) * nv) else {
+            return false;
+        };
+        self.factor_transposed(p.xt, b_k);
+        true
+    }
+
+    /// One polish with the rows `p.active[..nw]` held at their bound
+    /// (`p.basis` holds their rows of `B`, `p.rhs` holds `s = L' g`): the
+    /// multipliers from `(B B') lambda = -(u_W + B s)`, then `x = -L (s +
+    /// B' lambda)`.
     fn attempt(&self, p: &mut AdmmParts<'_, T>, d: &MpcDims, nw: usize) -> Attempt {
         let tol = T::FEASIBILITY_TOL;
         let soft = !self.penalty.is_empty();
-        let mu = |r: usize| -> T {
-            let (j, i) = (r / d.rpb, r % d.rpb);
-            if soft && i < d.rs {
-                self.penalty.get(j * d.rs + i).copied().unwrap_or(T::ZERO)
-            } else {
-                T::ZERO
-            }
-        };
-        // zt = mu~ on V (for g)
-        for (r, ((zr, ur), w)) in
-            p.z.iter()
-                .zip(p.upper.iter())
-                .zip(p.zt.iter_mut())
-                .enumerate()
-        {
-            let beyond = soft && r % d.rpb < d.rs && *zr > *ur;
-            *w = if beyond { mu(r) } else { T::ZERO };
-        }
-
-        // g = A~_V' mu~ into rhs, t = H~^-1 g = L (L' g) into xt
-        self.rows_transposed(p.zt, p.signals, d);
-        p.rhs.fill(T::ZERO);
-        super::kernels::causal_transposed(self.signal_gain, p.signals, d.ny, NU, p.rhs);
-        self.factor_transposed(p.rhs, p.xt);
-        self.factor(p.xt, p.rhs);
-        // now rhs = t
-        // B rows: b_k = L' a_k; lambda's right-hand side q_k = -(u_k + a_k t)
         let nv = d.nv;
+        // the right-hand side -(u_k + b_k' s) and G = B B' (lower,
+        // row-major nw x nw in gram), then its factors
         for k in 0..nw {
             let r = usize::from(p.active.get(k).copied().unwrap_or(0));
-            let Some(b_k) = p.basis.get_mut(k * nv..(k + 1) * nv) else {
+            let Some(bk) = row_of_matrix(p.basis, nv, k) else {
                 return Attempt::Fail;
             };
-            self.row_of(r, p.xt, d);
-            let mut at = T::ZERO;
-            for (a, t) in p.xt.iter().zip(p.rhs.iter()) {
-                at += *a * *t;
-            }
             let u = p.upper.get(r).copied().unwrap_or(T::ZERO);
             if let Some(l) = p.lambda.get_mut(k) {
-                *l = -(u + at);
+                *l = -(u + dot(bk, p.rhs));
             }
-            self.factor_transposed(p.xt, b_k);
-        }
-        // G = B B' (lower, row-major nw x nw in gram) and its Cholesky factor
-        for k in 0..nw {
             for l in 0..=k {
-                let mut acc = T::ZERO;
-                let (Some(bk), Some(bl)) = (
-                    p.basis.get(k * nv..(k + 1) * nv),
-                    p.basis.get(l * nv..(l + 1) * nv),
-                ) else {
+                let Some(bl) = row_of_matrix(p.basis, nv, l) else {
                     return Attempt::Fail;
                 };
-                for (a, b) in bk.iter().zip(bl) {
-                    acc += *a * *b;
-                }
                 if let Some(g) = p.gram.get_mut(k * nw + l) {
-                    *g = acc;
+                    *g = dot(bk, bl);
                 }
             }
         }
-        if !ldl(p.gram, nw) {
-            return Attempt::Fail;
+        match ldl(p.gram, nw) {
+            Ok(()) => {}
+            // a row the others imply (the apex of RoboFly's |dA| + |Vo|
+            // diamond holds four rows on three inputs): release it, the
+            // checks below see it again
+            Err(Pivot::Dependent(k)) => return Attempt::Drop(k),
+            Err(Pivot::NonFinite) => return Attempt::Fail,
         }
         solve_ldl(p.gram, nw, p.lambda);
-        // x = -(t + L B' lambda)
-        p.zt.fill(T::ZERO);
+        // x = -L (s + B' lambda)
         let (bt, _) = p.zt.split_at_mut(nv.min(p.zt.len()));
+        bt.copy_from_slice(p.rhs.get(..bt.len()).unwrap_or(&[]));
         for k in 0..nw {
             let lk = p.lambda.get(k).copied().unwrap_or(T::ZERO);
-            if let Some(bk) = p.basis.get(k * nv..(k + 1) * nv) {
-                for (o, b) in bt.iter_mut().zip(bk) {
-                    *o += *b * lk;
-                }
+            if let Some(bk) = row_of_matrix(p.basis, nv, k) {
+                axpy(bk, lk, bt);
             }
         }
         self.factor(bt, p.xt);
-        for (x, t) in p.xt.iter_mut().zip(p.rhs.iter()) {
-            *x = -(*x + *t);
+        for x in p.xt.iter_mut() {
+            *x = -*x;
         }
         // checks: multipliers, then every row
         let lmax = p
@@ -274,7 +291,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             if l < -tol * lmax && most_negative.is_none_or(|(_, m)| l < m) {
                 most_negative = Some((k, l));
             }
-            if soft && r % d.rpb < d.rs && l > mu(r) * (T::ONE + tol) {
+            if soft && r % d.rpb < d.rs && l > self.mu(r, d) * (T::ONE + tol) {
                 return Attempt::Fail;
             }
         }
@@ -321,14 +338,40 @@ enum Attempt {
     Fail,
 }
 
-/// Refinement steps of the polish's active set.
-pub(super) const REFINE: usize = 8;
+/// Row `k` of the row-major `nv`-column `m`.
+fn row_of_matrix<T>(m: &[T], nv: usize, k: usize) -> Option<&[T]> {
+    m.get(k * nv..(k + 1) * nv)
+}
+
+/// Moves row `from` of the row-major `nv`-column `m` onto row `to`.
+fn move_row<T: Scalar>(m: &mut [T], nv: usize, from: usize, to: usize) {
+    for c in 0..nv {
+        let v = m.get(from * nv + c).copied().unwrap_or(T::ZERO);
+        if let Some(o) = m.get_mut(to * nv + c) {
+            *o = v;
+        }
+    }
+}
+
+/// Refinement steps of the polish's active set. Measured on the shipped
+/// envelope: the tuner needs 66 iterations with 6 or 8 steps, 33 with 10,
+/// 12 or 16; each step costs about 30,000 instructions on a Cortex-M4F
+/// when many rows are held, so the worst case is `REFINE + 1` of them.
+pub(super) const REFINE: usize = 10;
+
+/// Why [`ldl`] stopped.
+enum Pivot {
+    /// Row `j` depends on the rows before it (its pivot is not positive
+    /// relative to its diagonal entry).
+    Dependent(usize),
+    /// A non-finite pivot.
+    NonFinite,
+}
 
 /// In-place `L D L'` factorization of the lower triangle of the row-major
 /// `n x n` `g` (unit `L` below the diagonal, `D` on it; no square root, so
-/// nothing beyond `core`); `false` when a pivot is not positive relative to
-/// its diagonal entry.
-fn ldl<T: Scalar>(g: &mut [T], n: usize) -> bool {
+/// nothing beyond `core`).
+fn ldl<T: Scalar>(g: &mut [T], n: usize) -> Result<(), Pivot> {
     let at = |g: &[T], i: usize, j: usize| g.get(i * n + j).copied().unwrap_or(T::ZERO);
     for j in 0..n {
         let scale = at(g, j, j).abs();
@@ -337,8 +380,11 @@ fn ldl<T: Scalar>(g: &mut [T], n: usize) -> bool {
             let l = at(g, j, k);
             d -= l * l * at(g, k, k);
         }
-        if !(d.is_finite() && d > T::EPSILON * T::from_f32(64.0) * scale) {
-            return false;
+        if !d.is_finite() {
+            return Err(Pivot::NonFinite);
+        }
+        if d <= T::EPSILON * T::from_f32(64.0) * scale {
+            return Err(Pivot::Dependent(j));
         }
         if let Some(v) = g.get_mut(j * n + j) {
             *v = d;
@@ -353,7 +399,7 @@ fn ldl<T: Scalar>(g: &mut [T], n: usize) -> bool {
             }
         }
     }
-    true
+    Ok(())
 }
 
 /// Solves `L D L' x = b` in place (`L`, `D` from [`ldl`]).

@@ -1,6 +1,7 @@
 //! The rows of the MPC's QP: their bounds for one call, their products
 //! with the plan, and their proximal maps (see [`super`]).
 
+use super::kernels::{axpy, dot};
 use super::{Mpc, MpcDims};
 use crate::scalar::Scalar;
 
@@ -108,38 +109,99 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         }
     }
 
-    /// The relaxed `z` and `y` updates with the rows' proximal maps.
-    pub(super) fn prox(&self, z: &mut [T], y: &mut [T], zt: &[T], upper: &[T], d: &MpcDims) {
+    /// One pass over the rows, block by block, fusing three steps of the
+    /// iteration (see [`super`]): with `sig` the signals of `x~`, each row's
+    /// `z~_r = e_r g_r' sig_j`, the relaxed `z` and `y` updates with its
+    /// proximal map, and its share `e_r (rho z_r - y_r) g_r` of the next
+    /// iteration's `A~'(rho z - y)`, written into `back` (signal space, as
+    /// [`Mpc::rows_transposed`] writes it). The operations and their order
+    /// per row are those of the separate passes, so the bits are too; the
+    /// entries of `g_r` are loaded once for both products.
+    pub(super) fn rows_prox(
+        &self,
+        sig: &[T],
+        back: &mut [T],
+        z: &mut [T],
+        y: &mut [T],
+        upper: &[T],
+        d: &MpcDims,
+    ) {
+        let ns = self.limited.len();
         let s = &self.settings;
         let one_minus = T::ONE - s.alpha;
+        let mut penalty = self.penalty.chunks_exact(d.rs.max(1));
         let soft = !self.penalty.is_empty();
-        for (r, (((zr, yr), ztr), ur)) in z
-            .iter_mut()
-            .zip(y.iter_mut())
-            .zip(zt)
-            .zip(upper)
-            .enumerate()
+        for (((((now, back_j), z_j), y_j), u_j), e_j) in sig
+            .chunks_exact(d.ny)
+            .zip(back.chunks_exact_mut(d.ny))
+            .zip(z.chunks_exact_mut(d.rpb))
+            .zip(y.chunks_exact_mut(d.rpb))
+            .zip(upper.chunks_exact(d.rpb))
+            .zip(self.row_scale.chunks_exact(d.rpb))
         {
-            let zh = s.alpha * *ztr + one_minus * *zr;
-            let v = zh + *yr * s.inv_rho;
-            let (j, i) = (r / d.rpb, r % d.rpb);
-            let next = if soft && i < d.rs {
-                let mu = self.penalty.get(j * d.rs + i).copied().unwrap_or(T::ZERO);
-                let thr = mu * s.inv_rho;
-                if v <= *ur {
-                    v
-                } else if v <= *ur + thr {
-                    *ur
-                } else {
-                    v - thr
-                }
-            } else if v <= *ur {
-                v
-            } else {
-                *ur
-            };
-            *yr += s.rho * (zh - next);
-            *zr = next;
+            back_j.fill(T::ZERO);
+            let (now_s, now_u) = now.split_at(ns.min(now.len()));
+            let (next_s, next_u) = back_j.split_at_mut(ns.min(d.ny));
+            let (z_s, z_u) = z_j.split_at_mut(d.rs.min(z_j.len()));
+            let (y_s, y_u) = y_j.split_at_mut(d.rs.min(y_j.len()));
+            let (u_s, u_u) = u_j.split_at(d.rs.min(u_j.len()));
+            let (e_s, e_u) = e_j.split_at(d.rs.min(e_j.len()));
+            let mu_j = if soft { penalty.next() } else { None };
+            let rows_s = self.state_rows.chunks_exact(ns.max(1));
+            for (i, ((((zr, yr), ur), e), g)) in z_s
+                .iter_mut()
+                .zip(y_s.iter_mut())
+                .zip(u_s)
+                .zip(e_s)
+                .zip(rows_s)
+                .enumerate()
+            {
+                let zt = *e * dot(g, now_s);
+                let zh = s.alpha * zt + one_minus * *zr;
+                let v = zh + *yr * s.inv_rho;
+                let next = match mu_j.and_then(|m| m.get(i)) {
+                    Some(mu) => {
+                        let thr = *mu * s.inv_rho;
+                        if v <= *ur {
+                            v
+                        } else if v <= *ur + thr {
+                            *ur
+                        } else {
+                            v - thr
+                        }
+                    }
+                    None => clip(v, *ur),
+                };
+                *yr += s.rho * (zh - next);
+                *zr = next;
+                let w = s.rho * *zr - *yr;
+                axpy(g, *e * w, next_s);
+            }
+            for ((((zr, yr), ur), e), g) in z_u
+                .iter_mut()
+                .zip(y_u.iter_mut())
+                .zip(u_u)
+                .zip(e_u)
+                .zip(self.constraints.g.iter())
+            {
+                let zt = *e * dot(g, now_u);
+                let zh = s.alpha * zt + one_minus * *zr;
+                let next = clip(zh + *yr * s.inv_rho, *ur);
+                *yr += s.rho * (zh - next);
+                *zr = next;
+                let w = s.rho * *zr - *yr;
+                axpy(g, *e * w, next_u);
+            }
         }
+    }
+}
+
+/// `min(v, u)`, `v` when equal (the hard rows' proximal map).
+#[inline(always)]
+fn clip<T: Scalar>(v: T, u: T) -> T {
+    if v <= u {
+        v
+    } else {
+        u
     }
 }

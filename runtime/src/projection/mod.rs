@@ -176,9 +176,9 @@ impl<T: Scalar, const NU: usize> Active<T, NU> {
             self.rows.get_mut(k..self.len),
             self.lam.get_mut(k..self.len),
         ) {
-            i.rotate_left(1);
-            r.rotate_left(1);
-            l.rotate_left(1);
+            shift_out_first(i);
+            shift_out_first(r);
+            shift_out_first(l);
         }
         self.len -= 1;
         for j in k..self.len {
@@ -258,10 +258,19 @@ impl<const NU: usize> PrimalSet<NU> {
     fn remove(&mut self, k: usize) {
         if k < self.len {
             if let Some(tail) = self.idx.get_mut(k..self.len) {
-                tail.rotate_left(1);
+                shift_out_first(tail);
             }
             self.len -= 1;
         }
+    }
+}
+
+/// Moves the first entry of `s` to its end and the rest one place forward
+/// (`rotate_left(1)` by swaps: `rotate_left` calls `memmove`, 1.5 KB of
+/// code in a Cortex-M image that needs nothing else of it).
+fn shift_out_first<E>(s: &mut [E]) {
+    for j in 1..s.len() {
+        s.swap(j - 1, j);
     }
 }
 

@@ -399,16 +399,15 @@ impl<const NU: usize, const NC: usize> Problem<NU, NC> {
             h + self.sigma * f64::from(u8::from(i == j)) + self.rho * ata
         });
         let inv = gauss(kkt, identity(nv)).expect("regular KKT matrix");
+        // S~ by columns: column c (block c / NU) from row (c / NU) ny down
         let mut sg = Vec::new();
-        for j in 0..self.blocks {
-            for r in j * ny..(j + 1) * ny {
-                for c in 0..nv {
-                    let v = self.signal_c[r][c] * self.scale[c];
-                    if c < (j + 1) * NU {
-                        sg.push(conv(v));
-                    } else {
-                        assert_eq!(v, 0.0, "S is block-causal");
-                    }
+        for c in 0..nv {
+            for r in 0..self.blocks * ny {
+                let v = self.signal_c[r][c] * self.scale[c];
+                if r >= (c / NU) * ny {
+                    sg.push(conv(v));
+                } else {
+                    assert_eq!(v, 0.0, "S is block-causal");
                 }
             }
         }
@@ -595,8 +594,8 @@ impl<const NU: usize, const NC: usize> Problem<NU, NC> {
 }
 
 /// Memory over `Vec`s, as host tools implement it: `x, xt, rhs, z, y, zt,
-/// upper, signals, dx` and the warm flag.
-struct VecMemory<T>([Vec<T>; 12], Vec<u16>, bool);
+/// upper, signals, back, dx` and the warm flag.
+struct VecMemory<T>([Vec<T>; 13], Vec<u16>, bool);
 
 impl<T: Scalar> VecMemory<T> {
     fn new<const NU: usize, const NC: usize>(t: &Mpc<'_, T, NU, NC>) -> Self {
@@ -610,6 +609,7 @@ impl<T: Scalar> VecMemory<T> {
             d.nr,
             d.nr,
             d.ns,
+            d.ns,
             d.nx,
             d.nv * d.nv,
             d.nv * d.nv,
@@ -621,7 +621,7 @@ impl<T: Scalar> VecMemory<T> {
 
 impl<T> AdmmMemory<T> for VecMemory<T> {
     fn parts(&mut self) -> AdmmParts<'_, T> {
-        let [x, xt, rhs, z, y, zt, upper, signals, dx, basis, gram, lambda] = &mut self.0;
+        let [x, xt, rhs, z, y, zt, upper, signals, back, dx, basis, gram, lambda] = &mut self.0;
         AdmmParts {
             x,
             xt,
@@ -631,6 +631,7 @@ impl<T> AdmmMemory<T> for VecMemory<T> {
             zt,
             upper,
             signals,
+            back,
             dx,
             active: &mut self.1,
             basis,
@@ -1430,7 +1431,7 @@ fn inconsistent_tables_and_memory_are_invalid() {
         let uses = [0, 1, 6, 7].contains(&n); // NV or NX
         check(&good, mem, (&x, &x_ref), good.u_trim, uses);
     }
-    for part in 0..9 {
+    for part in 0..10 {
         for grow in [false, true] {
             let mut mem = VecMemory::new(&good);
             if grow {
@@ -1443,7 +1444,8 @@ fn inconsistent_tables_and_memory_are_invalid() {
             let r = good.solve(&x, &x_ref, &mut mem, &mut u);
             assert_eq!((r, u), (solved(Status::INVALID_TABLE, 0), good.u_trim));
             let (s, u) = apply(&good, &x, &x_ref, &mut mem);
-            if part == 0 || part == 8 {
+            if part == 0 || part == 9 {
+                // x and dx: the parts `apply` reads
                 assert_eq!((s, u), (Status::INVALID_TABLE, good.u_trim));
             } else {
                 assert!(good.constraints.is_feasible(&u) && !s.contains(Status::INVALID_TABLE));

@@ -164,13 +164,14 @@ fn cholesky(m: &Mat<f64>) -> Option<Mat<f64>> {
 }
 
 impl AdmmTables {
-    /// `S~` packed block-causally, as the runtime stores it.
+    /// `S~` packed block-causally by columns, as the runtime stores it:
+    /// column `c` (of block `i = c / nu`) from row `i ny` to the last.
     pub fn signal_gain_packed(&self, qp: &BlockedQp) -> Vec<f64> {
         let (ny, nu) = (qp.ny(), qp.nu);
+        let rows = self.signal_gain.nrows();
         let mut out = Vec::new();
-        for r in 0..self.signal_gain.nrows() {
-            let width = (r / ny + 1) * nu;
-            out.extend((0..width).map(|c| self.signal_gain[(r, c)]));
+        for c in 0..self.signal_gain.ncols() {
+            out.extend(((c / nu) * ny..rows).map(|r| self.signal_gain[(r, c)]));
         }
         out
     }
@@ -347,6 +348,7 @@ pub struct VecMemory<T> {
     zt: Vec<T>,
     upper: Vec<T>,
     signals: Vec<T>,
+    back: Vec<T>,
     dx: Vec<T>,
     active: Vec<u16>,
     basis: Vec<T>,
@@ -368,6 +370,7 @@ impl<T: Scalar> VecMemory<T> {
             zt: zeros(nr),
             upper: zeros(nr),
             signals: zeros(ns),
+            back: zeros(ns),
             dx: zeros(nx),
             active: vec![0; nv],
             basis: zeros(nv * nv),
@@ -394,6 +397,7 @@ impl<T> AdmmMemory<T> for VecMemory<T> {
             zt: &mut self.zt,
             upper: &mut self.upper,
             signals: &mut self.signals,
+            back: &mut self.back,
             dx: &mut self.dx,
             active: &mut self.active,
             basis: &mut self.basis,
