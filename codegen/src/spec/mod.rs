@@ -176,6 +176,126 @@ impl Constraints {
     }
 }
 
+impl Constraints {
+    /// The box `lower <= u <= upper` (SI input units, one entry per input):
+    /// per input a lower row `-u_i <= -lower_i`, then an upper row `u_i <=
+    /// upper_i`, as the spec's `box` writes them; an infinite side has no
+    /// row (so that two infinite sides leave the input free, and an
+    /// all-infinite box is no constraint). Labels read `u2 >= -0.5`.
+    ///
+    /// Fails when the slices differ in length, or when a bound is NaN,
+    /// `lower_i >= upper_i`, `lower_i = +inf` or `upper_i = -inf`.
+    pub fn input_box(lower: &[f64], upper: &[f64]) -> Result<Self, BoxError> {
+        if lower.len() != upper.len() {
+            return Err(BoxError::Lengths {
+                lower: lower.len(),
+                upper: upper.len(),
+            });
+        }
+        let nu = lower.len();
+        let bounds: Vec<(usize, f64, f64)> = (0..nu).map(|i| (i, lower[i], upper[i])).collect();
+        let rows = box_rows(nu, &bounds, "u")?;
+        Ok(Self::new(rows.g, rows.h, rows.labels))
+    }
+}
+
+/// Why a box of limits could not be built. `Display` is one line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BoxError {
+    /// The lower and upper bounds differ in length.
+    #[error("{lower} lower bounds but {upper} upper bounds")]
+    Lengths {
+        /// Lower bounds given.
+        lower: usize,
+        /// Upper bounds given.
+        upper: usize,
+    },
+    /// A bound is NaN, or the box is empty along one variable.
+    #[error("bounds of {variable}: need lower < upper, got [{lower}, {upper}]")]
+    Empty {
+        /// The variable, e.g. `u1` or `x4`.
+        variable: String,
+        /// Its lower bound.
+        lower: f64,
+        /// Its upper bound.
+        upper: f64,
+    },
+    /// A state index beyond the state count.
+    #[error("state index {index} is out of range: the model has {states} states")]
+    Index {
+        /// The index given.
+        index: usize,
+        /// The number of states.
+        states: usize,
+    },
+    /// A variable is bounded twice.
+    #[error("{variable} is bounded twice")]
+    Duplicate {
+        /// The variable, e.g. `x4`.
+        variable: String,
+    },
+    /// Every bound is infinite: no row (state limits need at least one).
+    #[error("every bound is infinite: the state limits would have no row")]
+    NoRows,
+}
+
+/// The rows `g x <= h` of a box, with a label per row.
+pub(crate) struct BoxRows {
+    /// `rows x n`.
+    pub g: Mat<f64>,
+    /// Bounds.
+    pub h: Vec<f64>,
+    /// Labels.
+    pub labels: Vec<String>,
+}
+
+/// The rows of a box over `n` variables named `{prefix}{i}`: per bounded
+/// variable a lower row then an upper row, infinite sides skipped.
+pub(crate) fn box_rows(
+    n: usize,
+    bounds: &[(usize, f64, f64)],
+    prefix: &str,
+) -> Result<BoxRows, BoxError> {
+    let (mut rows, mut h, mut labels) = (Vec::new(), Vec::new(), Vec::new());
+    let mut seen = vec![false; n];
+    for &(i, lo, hi) in bounds {
+        let variable = format!("{prefix}{i}");
+        let Some(s) = seen.get_mut(i) else {
+            return Err(BoxError::Index {
+                index: i,
+                states: n,
+            });
+        };
+        if *s {
+            return Err(BoxError::Duplicate { variable });
+        }
+        *s = true;
+        // also [inf, inf] and [-inf, -inf]
+        if lo.is_nan() || hi.is_nan() || lo >= hi {
+            return Err(BoxError::Empty {
+                variable,
+                lower: lo,
+                upper: hi,
+            });
+        }
+        for (sign, bound, op) in [(-1.0, lo, ">="), (1.0, hi, "<=")] {
+            if bound.is_finite() {
+                let mut row = vec![0.0; n];
+                row[i] = sign;
+                rows.push(row);
+                // +0.0, never -0.0, for a bound at zero
+                h.push(0.0 + sign * bound);
+                labels.push(format!("{variable} {op} {bound}"));
+            }
+        }
+    }
+    Ok(BoxRows {
+        g: Mat::from_fn(h.len(), n, |i, j| rows[i][j]),
+        h,
+        labels,
+    })
+}
+
 /// The model of a spec.
 #[derive(Debug, Clone)]
 pub enum ModelSpec {

@@ -15,7 +15,8 @@
 //! iterations = "auto"                 # or a count >= 1
 //! tolerance = 0.05                    # auto target on the first input, SI input
 //!                                     # units, infinity norm; default: 0.1 % of
-//!                                     # the largest |h_i| / max_j |G_ij|
+//!                                     # the narrowest input range (see
+//!                                     # `AdmmConfig::tolerance`)
 //! samples = 200                       # sampled initial states for auto
 //! max_iterations = 100                # largest count auto may choose
 //! state_tolerance = 0.005             # auto target on the plan's excess
@@ -68,29 +69,66 @@ pub struct MpcConfig {
     pub admm: AdmmConfig,
 }
 
-/// `[mpc.admm]`, validated.
+/// `[mpc.admm]`, validated: the settings of the target's ADMM and of its
+/// offline tuning. [`AdmmConfig::default`] holds the defaults of every key
+/// (the spec parser takes them from there).
 #[derive(Debug, Clone, PartialEq)]
 pub struct AdmmConfig {
-    /// `None`: chosen by the generator.
+    /// `None` (default): chosen by the generator from
+    /// `crate::design::mpc::tune::RHO_GRID`.
     pub rho: Option<f64>,
-    /// `None`: chosen by the generator.
+    /// `None` (default): chosen by the generator.
     pub iterations: Option<u32>,
-    /// Relaxation in `(0, 2)`.
+    /// Relaxation in `(0, 2)`; default [`AdmmConfig::ALPHA`].
     pub alpha: f64,
-    /// The proximal weight `sigma > 0`.
+    /// The proximal weight `sigma > 0`; default [`AdmmConfig::SIGMA`].
     pub sigma: f64,
     /// Target of the plan's excess state-row violation for `auto`
-    /// (normalized rows, SI); `None`: the default of
-    /// `crate::design::mpc::tune::default_state_tolerance`.
+    /// (normalized rows, SI); `None` (default): 1 % of the smallest
+    /// state-row slack at the trim
+    /// (`crate::design::mpc::tune::default_state_tolerance`).
     pub state_tolerance: Option<f64>,
     /// Target error of the first input for `auto` (SI input units, infinity
-    /// norm).
-    pub tolerance: f64,
+    /// norm); `None` (default): 0.1 % of the narrowest range an input has
+    /// over the input limits (`crate::design::mpc::tune::default_tolerance`;
+    /// 0.25 V for RoboFly's 250 V). One number holds all inputs: with
+    /// inputs of very different ranges, give it explicitly.
+    pub tolerance: Option<f64>,
     /// Number of sampled initial states for `auto` and for the recorded
-    /// errors.
+    /// errors; default [`AdmmConfig::SAMPLES`].
     pub samples: usize,
-    /// Largest iteration count `auto` may choose.
+    /// Largest iteration count `auto` may choose; default
+    /// [`AdmmConfig::MAX_ITERATIONS`].
     pub max_iterations: u32,
+}
+
+impl AdmmConfig {
+    /// Default relaxation `alpha` (OSQP's).
+    pub const ALPHA: f64 = 1.6;
+    /// Default proximal weight `sigma` (OSQP's).
+    pub const SIGMA: f64 = 1e-6;
+    /// Default number of tuning samples.
+    pub const SAMPLES: usize = 200;
+    /// Default largest iteration count `auto` may choose.
+    pub const MAX_ITERATIONS: u32 = 100;
+}
+
+impl Default for AdmmConfig {
+    /// `rho` and the iteration count chosen by the tuning, OSQP's `alpha`
+    /// and `sigma`, tolerances relative to the limits (see the fields), 200
+    /// samples, at most 100 iterations.
+    fn default() -> Self {
+        Self {
+            rho: None,
+            iterations: None,
+            alpha: Self::ALPHA,
+            sigma: Self::SIGMA,
+            state_tolerance: None,
+            tolerance: None,
+            samples: Self::SAMPLES,
+            max_iterations: Self::MAX_ITERATIONS,
+        }
+    }
 }
 
 fn positive_int(
@@ -288,21 +326,7 @@ pub(super) fn resolve(
         None => spec.r.clone(),
     };
 
-    let default_tol = {
-        let c = &spec.constraints;
-        let mut scale: f64 = 0.0;
-        for i in 0..c.h.len() {
-            let gmax = (0..c.g.ncols()).fold(0.0f64, |acc, j| acc.max(c.g[(i, j)].abs()));
-            if gmax > 0.0 {
-                scale = scale.max(c.h[i].abs() / gmax);
-            }
-        }
-        if scale > 0.0 {
-            1e-3 * scale
-        } else {
-            1e-3
-        }
-    };
+    let defaults = AdmmConfig::default();
     let a = m.admm.as_ref();
     let rho = auto_or(
         cx,
@@ -344,19 +368,19 @@ pub(super) fn resolve(
     let alpha = float(
         a.and_then(|a| a.alpha.as_ref()),
         "mpc.admm.alpha",
-        1.6,
+        defaults.alpha,
         &|x| x > 0.0 && x < 2.0,
         "in (0, 2)",
     )?;
     let sigma = float(
         a.and_then(|a| a.sigma.as_ref()),
         "mpc.admm.sigma",
-        1e-6,
+        defaults.sigma,
         &|x| x.is_finite() && x > 0.0,
         "> 0",
     )?;
     let state_tolerance = match a.and_then(|a| a.state_tolerance.as_ref()) {
-        None => None,
+        None => defaults.state_tolerance,
         Some(s) => Some(float(
             Some(s),
             "mpc.admm.state_tolerance",
@@ -365,19 +389,22 @@ pub(super) fn resolve(
             "> 0",
         )?),
     };
-    let tolerance = float(
-        a.and_then(|a| a.tolerance.as_ref()),
-        "mpc.admm.tolerance",
-        default_tol,
-        &|x| x.is_finite() && x > 0.0,
-        "> 0",
-    )?;
+    let tolerance = match a.and_then(|a| a.tolerance.as_ref()) {
+        None => defaults.tolerance,
+        Some(s) => Some(float(
+            Some(s),
+            "mpc.admm.tolerance",
+            0.0,
+            &|x| x.is_finite() && x > 0.0,
+            "> 0",
+        )?),
+    };
     let samples = match a.and_then(|a| a.samples.as_ref()) {
-        None => 200,
+        None => defaults.samples,
         Some(s) => positive_int(cx, "mpc.admm.samples", s, 10, 100_000)? as usize,
     };
     let max_iterations = match a.and_then(|a| a.max_iterations.as_ref()) {
-        None => 100,
+        None => defaults.max_iterations,
         Some(s) => positive_int(cx, "mpc.admm.max_iterations", s, 1, 100_000)? as u32,
     };
     Ok(MpcConfig {

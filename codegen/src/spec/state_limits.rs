@@ -20,6 +20,7 @@ use super::line_col;
 use super::raw::RawStateLimits;
 use super::units::{accepted, si_factor, Quantity};
 use super::SpecError;
+use super::{box_rows, BoxError};
 use faer::Mat;
 use toml::Spanned;
 
@@ -45,6 +46,28 @@ impl StateLimits {
     /// Number of rows.
     pub fn rows(&self) -> usize {
         self.h.len()
+    }
+
+    /// Soft box limits `lower <= x_i <= upper` (SI) on the states of
+    /// `bounds`, `(state index, lower, upper)`, for a model of `nx` states,
+    /// with the automatic penalty: per entry a lower row then an upper row,
+    /// an infinite side skipped. Labels read `x3 <= 0.5`. Set `hard` or
+    /// `penalty` on the result to change the defaults.
+    ///
+    /// Fails when an index is `>= nx` or given twice, when a bound is NaN
+    /// or `lower >= upper`, or when no side is finite (no row).
+    pub fn boxes(nx: usize, bounds: &[(usize, f64, f64)]) -> Result<Self, BoxError> {
+        let rows = box_rows(nx, bounds, "x")?;
+        if rows.h.is_empty() {
+            return Err(BoxError::NoRows);
+        }
+        Ok(Self {
+            g: rows.g,
+            h: rows.h,
+            labels: rows.labels,
+            hard: false,
+            penalty: None,
+        })
     }
 
     /// The states any row involves, in state order.

@@ -21,11 +21,13 @@
 //!   it.
 //!
 //! [`json`] compares the three answers (Clarabel, ADMM, LQR) for one state
-//! and exports sampled instances for other solvers (`gainsched mpc`).
+//! and exports sampled instances for other solvers (`gainsched mpc`);
+//! [`linear`] builds the same MPC from matrices instead of a spec.
 
 pub mod admm;
 pub mod host;
 pub mod json;
+pub mod linear;
 pub mod predict;
 pub mod tune;
 
@@ -39,8 +41,8 @@ use crate::spec::{ModelSpec, MpcConfig, Precision, Spec};
 use admm::{runner, AdmmRunner, AdmmTables};
 use faer::Mat;
 use host::{HostSolution, HostSolver, HostStatus};
-use predict::{blocked, BlockedData, BlockedQp};
-use tune::{tune, TuneInput, Tuning};
+use predict::BlockedQp;
+use tune::Tuning;
 
 /// Why an MPC could not be built or solved. `Display` is one line.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -111,6 +113,11 @@ pub enum MpcError {
     /// The ADMM cannot meet its tolerance.
     #[error("ADMM tuning: {0}")]
     Tuning(String),
+    /// No input limits: without them the MPC is the LQR.
+    #[error(
+        "the MPC needs input limits (G u <= h with at least one row); without them it is the LQR"
+    )]
+    NoInputLimits,
     /// Dimensions beyond what the host runner is compiled for.
     #[error(
         "the host ADMM runner supports up to 255 states, {} inputs and {} actuator rows; \
@@ -286,39 +293,19 @@ pub fn design(spec: &Spec, blocks: Option<&[usize]>) -> Result<MpcDesign, MpcErr
     };
     let (label, op) = operating_point(spec, cfg)?;
     let c = &spec.constraints;
-    let mut data = BlockedData {
-        a: &op.design_a,
-        b: &op.design_b,
+    let (qp, admm, tuning) = linear::condense_and_tune(&linear::Condense {
+        a_d: &op.design_a,
+        b_d: &op.design_b,
         r: &cfg.r,
-        p: &op.lqr.p,
-        k: &op.lqr.k,
+        lqr: &op.lqr,
         blocks: &blocks,
-        g: &c.g,
-        h: &c.h,
-        u_trim: &op.trim.u,
+        limits: Limits { g: &c.g, h: &c.h },
         x_trim: &op.trim.x,
+        u_trim: &op.trim.u,
         state_limits: cfg.state_limits.as_ref(),
-        penalty: 1.0,
-    };
-    let mut qp = blocked(&data)?;
-    if let Some(l) = cfg.state_limits.as_ref().filter(|l| !l.hard) {
-        data.penalty = match l.penalty {
-            Some(mu) => mu,
-            None => auto_penalty(&qp, &op.lqr, &op.trim.x, cfg.admm.samples)?,
-        };
-        qp = blocked(&data)?;
-    }
-    let (admm, tuning) = tune(
-        &TuneInput {
-            qp: &qp,
-            p: &op.lqr.p,
-            x_trim: &op.trim.x,
-            u_trim: &op.trim.u,
-            limits: Limits { g: &c.g, h: &c.h },
-            precision: spec.precision,
-        },
-        &cfg.admm,
-    )?;
+        admm: &cfg.admm,
+        precision: spec.precision,
+    })?;
     Ok(MpcDesign {
         label,
         point: cfg.point.clone(),
@@ -349,7 +336,7 @@ pub const PENALTY_MARGIN: f64 = 10.0;
 /// multipliers grow with the distance from the reference; states farther
 /// out than the samples may see a soft solution that violates a limit the
 /// hard problem could have held, by as little as `mu` makes worthwhile.
-fn auto_penalty(
+pub(crate) fn auto_penalty(
     hard: &BlockedQp,
     lqr: &RiccatiSolution,
     x_trim: &[f64],

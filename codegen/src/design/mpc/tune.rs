@@ -28,8 +28,12 @@
 //! smallest from which both worst cases stay within the tolerances divided
 //! by [`MARGIN`]. The `rho` with the fewest iterations wins (then the
 //! smaller worst error, then the smaller `rho`). To keep generation fast,
-//! every `rho` is first run on a subset of [`SCREEN`] samples and only the
-//! [`FINALISTS`] best are run on all of them.
+//! every `rho` is first run on a subset of [`SCREEN`] samples, and the
+//! best are run on all of them, [`FINALISTS`] at a time in the screening's
+//! order: the first window whose best settles on all samples and passes
+//! the verification on an independent set [`VERIFY`] times as large wins
+//! (a `rho` that fails either step gives way to the next; a screen of a
+//! few samples cannot see a rare state that needs many iterations).
 
 use super::admm::{runner, tables, AdmmRunner, AdmmTables, Splitting};
 use super::host::{HostSolver, HostStatus};
@@ -196,6 +200,21 @@ pub fn samples(
     tolerance: f64,
     seed: u64,
 ) -> Result<(Vec<Reference>, usize), MpcError> {
+    draw(inp, count, tolerance, seed, false)
+}
+
+/// [`samples`]; with `early`, the candidates are solved a quarter of
+/// `count` at a time and the drawing stops once both halves are full: the
+/// same samples for fewer Clarabel solves, but fewer candidates seen, so
+/// the count left out is not comparable (the verification does not record
+/// it).
+fn draw(
+    inp: &TuneInput<'_>,
+    count: usize,
+    tolerance: f64,
+    seed: u64,
+    early: bool,
+) -> Result<(Vec<Reference>, usize), MpcError> {
     // the projected LQR input is the runtime's `apply` without a plan
     let lqr_tables = tables(
         inp.qp,
@@ -210,23 +229,32 @@ pub fn samples(
     let (mut hard, mut easy) = (Vec::new(), Vec::new());
     let mut excluded = 0usize;
     let want_hard = count.div_ceil(2);
-    for round in 0..4u64 {
+    let full = |h: usize, e: usize| early && h >= want_hard && e >= count - want_hard;
+    'rounds: for round in 0..4u64 {
         let states = sample_states(inp.qp, inp.p, 2 * count, seed.wrapping_add(round));
-        for mut r in references(inp, &states)? {
-            let beyond = !inp.qp.hard
-                && !inp.qp.state_h.is_empty()
-                && r.multiplier > inp.qp.penalty / super::PENALTY_MARGIN;
-            if r.violation > VIOLATION_EPS || beyond {
-                excluded += 1;
-                continue;
+        let chunk = if early { count.div_ceil(4) } else { 2 * count };
+        for part in states.chunks(chunk.max(1)) {
+            for mut r in references(inp, part)? {
+                let beyond = !inp.qp.hard
+                    && !inp.qp.state_h.is_empty()
+                    && r.multiplier > inp.qp.penalty / super::PENALTY_MARGIN;
+                if r.violation > VIOLATION_EPS || beyond {
+                    excluded += 1;
+                    continue;
+                }
+                let x: Vec<f64> = inp.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
+                let clipped = lqr.apply(&x, inp.x_trim, &mut lqr.memory()).u0;
+                if inf_dist(&clipped, &r.u0) > tolerance {
+                    r.hard = true;
+                    hard.push(r);
+                } else {
+                    easy.push(r);
+                }
             }
-            let x: Vec<f64> = inp.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
-            let clipped = lqr.apply(&x, inp.x_trim, &mut lqr.memory()).u0;
-            if inf_dist(&clipped, &r.u0) > tolerance {
-                r.hard = true;
-                hard.push(r);
-            } else {
-                easy.push(r);
+            // the first halves of both kinds are what the full round
+            // would select
+            if full(hard.len(), easy.len()) {
+                break 'rounds;
             }
         }
         if hard.len() >= want_hard && hard.len() + easy.len() >= count {
@@ -351,9 +379,162 @@ pub fn default_state_tolerance(qp: &BlockedQp) -> f64 {
     }
 }
 
+/// The share of an input's range that the default tolerance is.
+pub const TOLERANCE_SHARE: f64 = 1e-3;
+
+/// The first-input tolerance a spec gets by default: [`TOLERANCE_SHARE`]
+/// of the narrowest range an input has over the polytope `G u <= h` (its
+/// extent along that input's axis, by a linear program; RoboFly: 0.25 V,
+/// of `A`'s 250 V), rounded to three significant digits. Inputs the limits
+/// leave unbounded on a side are skipped; when every input is, the share
+/// of the largest `|h_i| / max_j |G_ij|` (`1e-3` when all `h` vanish).
+pub fn default_tolerance(limits: Limits<'_>) -> f64 {
+    let nu = limits.g.ncols();
+    let width = (0..nu)
+        .filter_map(|j| {
+            let hi = extent(limits, j, 1.0)?;
+            let lo = -extent(limits, j, -1.0)?;
+            (hi - lo > 0.0).then_some(hi - lo)
+        })
+        .fold(f64::INFINITY, f64::min);
+    let scale = if width.is_finite() {
+        width
+    } else {
+        (0..limits.h.len())
+            .filter_map(|i| {
+                let gmax = (0..nu).fold(0.0f64, |a, j| a.max(limits.g[(i, j)].abs()));
+                (gmax > 0.0).then(|| limits.h[i].abs() / gmax)
+            })
+            .fold(0.0f64, f64::max)
+    };
+    if scale > 0.0 && scale.is_finite() {
+        significant(TOLERANCE_SHARE * scale, 3)
+    } else {
+        TOLERANCE_SHARE
+    }
+}
+
+/// `v > 0` rounded to `digits` significant digits (by a division when the
+/// step is below 1, so that e.g. 0.25 comes out exact).
+fn significant(v: f64, digits: i32) -> f64 {
+    let e = v.log10().floor() as i32 - (digits - 1);
+    if e < 0 {
+        let f = 10f64.powi(-e);
+        (v * f).round() / f
+    } else {
+        let f = 10f64.powi(e);
+        (v / f).round() * f
+    }
+}
+
+/// `max sign u_j` over `G u <= h` (Clarabel, as a linear program); `None`
+/// when unbounded or not solved.
+fn extent(limits: Limits<'_>, j: usize, sign: f64) -> Option<f64> {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{
+        DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+    };
+    let (nc, nu) = (limits.h.len(), limits.g.ncols());
+    if nc == 0 || !limits.h.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let p = CscMatrix::new(nu, nu, vec![0; nu + 1], Vec::new(), Vec::new());
+    let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+    for c in 0..nu {
+        for r in 0..nc {
+            let v = limits.g[(r, c)];
+            if v != 0.0 {
+                rowval.push(r);
+                nzval.push(v);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    let a = CscMatrix::new(nc, nu, colptr, rowval, nzval);
+    let q: Vec<f64> = (0..nu).map(|c| if c == j { -sign } else { 0.0 }).collect();
+    let settings = DefaultSettingsBuilder::<f64>::default()
+        .verbose(false)
+        .max_threads(1)
+        .build()
+        .ok()?;
+    let cones = [SupportedConeT::NonnegativeConeT(nc)];
+    let mut solver = DefaultSolver::new(&p, &q, &a, limits.h, &cones, settings).ok()?;
+    solver.solve();
+    let s = &solver.solution;
+    let v = sign * s.x.get(j).copied()?;
+    (s.status == SolverStatus::Solved && v.is_finite()).then_some(v)
+}
+
+/// Rejects settings the tuning cannot work with (the spec parser's ranges;
+/// `rho`, `sigma` and `alpha` are checked with the tables).
+fn check(cfg: &AdmmConfig) -> Result<(), MpcError> {
+    let positive = |v: Option<f64>| v.is_none_or(|x| x.is_finite() && x > 0.0);
+    let problem = if cfg.samples < 10 {
+        Some(format!("samples = {}: need at least 10", cfg.samples))
+    } else if cfg.max_iterations == 0 || cfg.iterations == Some(0) {
+        Some("iterations and max_iterations must be at least 1".into())
+    } else if !positive(cfg.tolerance) || !positive(cfg.state_tolerance) {
+        Some(format!(
+            "tolerance = {:?}, state_tolerance = {:?}: need finite values > 0",
+            cfg.tolerance, cfg.state_tolerance
+        ))
+    } else {
+        None
+    };
+    problem.map_or(Ok(()), |p| Err(MpcError::Settings(p)))
+}
+
+/// Verification on an independent sample set, [`VERIFY`] times as large
+/// as the tuning's: the polish makes the error discrete (a right guess of
+/// the active set is exact, a wrong one may be volts off), and a
+/// sample-based worst case sees rare wrong guesses only with many samples.
+/// From `k`, the count doubles (up to `kmax`) while a verified state is
+/// beyond the tolerances; the count that passes gets half again as margin
+/// (the verification estimates a discrete tail from a finite sample;
+/// measured on the shipped envelope: 44 iterations verified on 800 states
+/// still left 1 of 1000 fresh ones 0.42 V off; 50 and 80 left none), and
+/// every count from the verified one to the final one must pass too (the
+/// polish's outcome is not monotone in the count: a state polished right
+/// after 60 iterations may not be after 90, when the ADMM holds one row
+/// too many at its bound). `Ok(final count)` when one passes, else the
+/// worst errors found.
+fn verified(
+    inp: &TuneInput<'_>,
+    verify: &[Reference],
+    (rho, split): (f64, Splitting),
+    k: u32,
+    kmax: u32,
+    (tolerance, state_tolerance): (f64, f64),
+) -> Result<Result<u32, (f64, f64)>, MpcError> {
+    let ok = |(e, s): (f64, f64)| e <= tolerance && s <= state_tolerance;
+    let mut k = k;
+    loop {
+        let t = tables(inp.qp, rho, split, k)?;
+        let at_k = final_errors(inp, inp.runner(&t)?.as_ref(), verify);
+        let mut found = at_k;
+        if ok(at_k) {
+            let last = (k + k.div_ceil(2)).min(kmax);
+            let t = tables(inp.qp, rho, split, last)?;
+            let c = curves(inp, inp.runner(&t)?.as_ref(), verify, last);
+            let window = (k..=last)
+                .map(|j| worst(&c, j))
+                .fold((0.0, 0.0), |a, b| (f64::max(a.0, b.0), f64::max(a.1, b.1)));
+            if ok(window) {
+                return Ok(Ok(last));
+            }
+            found = window;
+        }
+        if k >= kmax {
+            return Ok(Err(found));
+        }
+        k = (2 * k).min(kmax);
+    }
+}
+
 /// Chooses (or checks) `rho` and the iteration count per `cfg`, and returns
 /// the tables and what was achieved.
 pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning), MpcError> {
+    check(cfg)?;
     let split = Splitting {
         sigma: cfg.sigma,
         alpha: cfg.alpha,
@@ -361,13 +542,22 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
     let state_tolerance = cfg
         .state_tolerance
         .unwrap_or_else(|| default_state_tolerance(inp.qp));
-    let (refs, excluded) = samples(inp, cfg.samples, cfg.tolerance, TUNING_SEED)?;
+    let tolerance = cfg
+        .tolerance
+        .unwrap_or_else(|| default_tolerance(inp.limits));
+    let (refs, excluded) = samples(inp, cfg.samples, tolerance, TUNING_SEED)?;
+    if refs.is_empty() {
+        return Err(MpcError::Tuning(format!(
+            "all {excluded} sampled states were left out: from none of them does a plan \
+             hold the state limits within the penalty's region (see tune's docs)"
+        )));
+    }
     let kmax = cfg.iterations.unwrap_or(cfg.max_iterations);
     let rhos: Vec<f64> = match cfg.rho {
         Some(r) => vec![r],
         None => RHO_GRID.to_vec(),
     };
-    let limit = (cfg.tolerance / MARGIN, state_tolerance / MARGIN);
+    let limit = (tolerance / MARGIN, state_tolerance / MARGIN);
     let evaluate = |rho: f64, refs: &[Reference]| -> Result<Curves, MpcError> {
         let t = tables(inp.qp, rho, split, kmax)?;
         let run = inp.runner(&t)?;
@@ -398,78 +588,94 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
             .partial_cmp(&(b.0, b.1, b.2))
             .unwrap_or(std::cmp::Ordering::Equal)
     });
-    let mut best: Option<(u32, f64, f64, Curves)> = None;
-    for &(_, _, rho) in screened.iter().take(FINALISTS) {
-        let c = evaluate(rho, &refs)?;
-        let (k, w) = rank(&c);
-        if best.as_ref().is_none_or(|b| (k, w, rho) < (b.0, b.1, b.2)) {
-            best = Some((k, w, rho, c));
+    // The finalists on all samples, FINALISTS at a time in the screening's
+    // order, until one settles there and passes the verification: a
+    // screen of a few samples misses rare states where a `rho` needs many
+    // iterations (tiny `rho` often polishes the screen right after one or
+    // two iterations and fails a few of the full set at every count).
+    let mut verify: Option<Vec<Reference>> = None;
+    let mut unsettled: Option<(f64, f64, f64)> = None;
+    let mut unverified: Option<(f64, f64, f64, usize)> = None;
+    let mut chosen: Option<(u32, f64, Curves)> = None;
+    'windows: for window in screened.chunks(FINALISTS) {
+        let mut settled = Vec::new();
+        for &(_, _, rho) in window {
+            let c = evaluate(rho, &refs)?;
+            match rank(&c) {
+                (u32::MAX, e) => {
+                    if unsettled.is_none_or(|b| e < b.0) {
+                        unsettled = Some((e, worst(&c, kmax).1, rho));
+                    }
+                }
+                (k, w) => settled.push((k, w, rho, c)),
+            }
+        }
+        settled.sort_by(|a, b| {
+            (a.0, a.1, a.2)
+                .partial_cmp(&(b.0, b.1, b.2))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        for (k, _, rho, c) in settled {
+            if cfg.iterations.is_some() {
+                chosen = Some((k, rho, c));
+                break 'windows;
+            }
+            let v = match verify.take() {
+                Some(v) => v,
+                None => {
+                    draw(
+                        inp,
+                        VERIFY * cfg.samples,
+                        tolerance,
+                        TUNING_SEED ^ 0x7665_7269_6679,
+                        true,
+                    )?
+                    .0
+                }
+            };
+            let outcome = verified(inp, &v, (rho, split), k, kmax, (tolerance, state_tolerance))?;
+            let n = v.len();
+            verify = Some(v);
+            match outcome {
+                Ok(k) => {
+                    chosen = Some((k, rho, c));
+                    break 'windows;
+                }
+                Err((e, s)) => {
+                    if unverified.is_none_or(|b| e < b.0) {
+                        unverified = Some((e, s, rho, n));
+                    }
+                }
+            }
         }
     }
-    let Some((k, _, rho, c)) = best else {
-        return Err(MpcError::Settings("no rho candidate".into()));
-    };
-    if k == u32::MAX {
-        let (e, s) = worst(&c, kmax);
-        return Err(MpcError::Tuning(format!(
-            "the ADMM does not reach the tolerances (first input {}, state rows {state_tolerance:.3e}, \
-             with margin {MARGIN}) within max_iterations = {kmax}; at rho = {rho} the worst errors \
-             are {e:.3e} and {s:.3e}; raise mpc.admm.max_iterations or the tolerances",
-            cfg.tolerance
-        )));
-    }
-    // Verification on an independent sample set, VERIFY times as large:
-    // the polish makes the error discrete (a right guess of the active set
-    // is exact, a wrong one may be volts off), and a sample-based worst
-    // case sees rare wrong guesses only with many samples. While a verified
-    // state is beyond the tolerances, the count doubles (up to
-    // max_iterations).
-    let (verify, _) = samples(
-        inp,
-        VERIFY * cfg.samples,
-        cfg.tolerance,
-        TUNING_SEED ^ 0x7665_7269_6679,
-    )?;
-    let mut k = k;
-    let verified = loop {
-        let t = tables(inp.qp, rho, split, k)?;
-        let run = inp.runner(&t)?;
-        let verified = final_errors(inp, run.as_ref(), &verify);
-        let ok = verified.0 <= cfg.tolerance && verified.1 <= state_tolerance;
-        if ok || cfg.iterations.is_some() || k >= kmax {
-            break verified;
-        }
-        k = (2 * k).min(kmax);
-    };
-    if cfg.iterations.is_none() {
-        if verified.0 > cfg.tolerance || verified.1 > state_tolerance {
-            return Err(MpcError::Tuning(format!(
-                "the ADMM meets the tolerances on the {} tuning samples but not on {} independent \
-                 ones within max_iterations = {kmax} (rho = {rho}): worst first-input error \
-                 {:.3e}, excess state violation {:.3e}; raise mpc.admm.max_iterations or the \
+    let Some((k, rho, c)) = chosen else {
+        return Err(match (unverified, unsettled) {
+            (Some((e, s, rho, n)), _) => MpcError::Tuning(format!(
+                "the ADMM meets the tolerances on the {} tuning samples but not on {n} independent \
+                 ones within max_iterations = {kmax} (best: rho = {rho}, worst first-input error \
+                 {e:.3e}, excess state violation {s:.3e}); raise mpc.admm.max_iterations or the \
                  tolerances",
-                refs.len(),
-                verify.len(),
-                verified.0,
-                verified.1
-            )));
-        }
-        // the verified count plus half: the verification estimates a
-        // discrete tail from a finite sample (measured on the shipped
-        // envelope: 44 iterations verified on 800 states still left 1 of
-        // 1000 fresh ones 0.42 V off; 50 and 80 left none)
-        k = (k + k.div_ceil(2)).min(kmax);
-    }
+                refs.len()
+            )),
+            (None, Some((e, s, rho))) => MpcError::Tuning(format!(
+                "the ADMM does not reach the tolerances (first input {tolerance}, state rows \
+                 {state_tolerance:.3e}, with margin {MARGIN}) within max_iterations = {kmax} at \
+                 any rho; closest at rho = {rho}, worst errors {e:.3e} and {s:.3e}; raise \
+                 mpc.admm.max_iterations or the tolerances"
+            )),
+            (None, None) => MpcError::Settings("no rho candidate".into()),
+        });
+    };
     // the finalist's curves run to max_iterations: read them at the count
     let (worst_error, worst_state_excess) = worst(&c, k);
-    if cfg.iterations.is_some()
-        && (worst_error > cfg.tolerance || worst_state_excess > state_tolerance)
+    if cfg.iterations.is_some() && (worst_error > tolerance || worst_state_excess > state_tolerance)
     {
         return Err(MpcError::Tuning(format!(
             "with iterations = {k} the ADMM's worst first-input error is {worst_error:.3e} and \
              its worst excess state violation {worst_state_excess:.3e} (rho = {rho}), above the \
              tolerances {} and {state_tolerance:.3e}; raise mpc.admm.iterations or use \"auto\"",
-            cfg.tolerance
+            tolerance
         )));
     }
     let mut errs: Vec<f64> = c.iter().map(|e| e[k as usize - 1].0).collect();
@@ -493,7 +699,7 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
         iterations: k,
         auto_rho: cfg.rho.is_none(),
         auto_iterations: cfg.iterations.is_none(),
-        tolerance: cfg.tolerance,
+        tolerance,
         state_tolerance,
         worst_error,
         median_error: errs[errs.len() / 2],
