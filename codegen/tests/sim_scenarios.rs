@@ -69,6 +69,10 @@ fn noise_free_hover_settles_below_1_mm_within_the_papers_2_s_flight() {
         assert!(m.settled, "{}: {:?}", k.name(), m.settling_time);
         assert_eq!(m.violations_sent, 0);
         assert_eq!(m.fallbacks, 0);
+        // the envelope's tilt limit is far: never crossed, a margin left
+        assert_eq!(m.time_beyond_state_limit, 0.0, "{}", k.name());
+        let margin = m.max_state_limit_excess.unwrap();
+        assert!(margin < 0.0, "{}: {margin}", k.name());
     }
 }
 
@@ -203,6 +207,11 @@ fn the_literal_si_weights_do_not_settle_in_2_s_and_the_mm_reading_does() {
     let mm = fly(&simulation("robofly-hover.toml"), &s, HoverLqr).metrics;
     show(&s, HoverLqr, &si);
     show(&s, HoverLqr, &mm);
+    // neither spec has [mpc.state_limits]: nothing to be beyond
+    for m in [&si, &mm] {
+        assert_eq!(m.max_state_limit_excess, None);
+        assert_eq!(m.time_beyond_state_limit, 0.0);
+    }
     // SI: a 12.3 s slowest mode; after 2 s most of the 5 cm remains
     assert!(!si.settled && si.final_error > 0.02, "{}", si.final_error);
     // positions in mm: 0.40 s slowest mode, settled to 1 mm inside 2 s

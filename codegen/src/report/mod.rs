@@ -13,6 +13,7 @@
 use crate::design::TimeDomain;
 use crate::grid::{GridResult, NodeResult};
 use crate::sim::flight::{Flight, Metrics};
+use crate::sim::output::NO_STATE_LIMITS;
 use crate::sim::plot::{
     self, frame, padded_range, render_png, Canvas, DrawResult, PlotError, FONT,
 };
@@ -534,6 +535,18 @@ const METRICS: &[MetricRow] = &[
             .map_or_else(|| "never".into(), |t| num(t, 4))
     }),
     ("max tilt (deg)", |m| num(m.max_tilt_deg, 4)),
+    ("max |phi| (deg)", |m| num(m.max_abs_phi_deg, 4)),
+    ("max |theta| (deg)", |m| num(m.max_abs_theta_deg, 4)),
+    ("time beyond the state limits (s)", |m| {
+        m.max_state_limit_excess.map_or_else(
+            || NO_STATE_LIMITS.into(),
+            |_| num(m.time_beyond_state_limit, 4),
+        )
+    }),
+    ("largest state-limit excess (row units)", |m| {
+        m.max_state_limit_excess
+            .map_or_else(|| NO_STATE_LIMITS.into(), |e| num(e, 4))
+    }),
     ("peak acceleration (g)", |m| num(m.peak_acceleration_g, 4)),
     ("periods on a limit", |m| pct(m.limit_active_share)),
     ("violations before projection", |m| {

@@ -14,7 +14,7 @@ use super::plant::{controller_state, idx, rotation, Plant, NX};
 use super::reference::SetPoint;
 use super::scenario::{ControllerKind, Scenario};
 use super::sensor::{MocapSensor, Rng};
-use super::tables::NU;
+use super::tables::{NU, NX as NSIGMA};
 use gainsched_runtime::Status;
 use nalgebra::Vector3;
 use std::collections::VecDeque;
@@ -60,8 +60,28 @@ pub struct Metrics {
     pub max_position: f64,
     /// RMS of the horizontal (x-y) position error, m.
     pub rms_xy: f64,
-    /// Largest tilt of the thrust axis from vertical, deg.
+    /// Largest tilt of the thrust axis from vertical, deg: the largest
+    /// `acos(cos(phi) cos(theta))` over the records.
     pub max_tilt_deg: f64,
+    /// Largest `|phi|` (roll) over the records, deg.
+    pub max_abs_phi_deg: f64,
+    /// Largest `|theta|` (pitch) over the records, deg.
+    pub max_abs_theta_deg: f64,
+    /// Time beyond the spec's state limits, s: the number of records
+    /// (control periods) whose state violates some row of
+    /// `[mpc.state_limits]` by more than [`STATE_LIMIT_TOLERANCE`],
+    /// `G_x x - h_x > 1e-9`, times the period. `x` is the state the rows
+    /// are written over, taken from the true plant state at the period's
+    /// start (not the measured one): the model's `[dx, dy, dz, u, v, w,
+    /// phi, theta, p, q]`, SI, absolute (not relative to a trim), position
+    /// as the error to the reference. 0 without state limits.
+    pub time_beyond_state_limit: f64,
+    /// Largest `G_x x - h_x` over the records and rows (same `x`), in the
+    /// units of the row's bound (a `box` row: the state's SI unit; a
+    /// `linear` row: its written unit, deg for the envelope's tilt octagon,
+    /// whose rows have unit normals); negative: the flight kept that margin
+    /// to every row. `None`: the spec has no state limits.
+    pub max_state_limit_excess: Option<f64>,
     /// Share of control periods with an input on a limit (within 1 mV).
     pub limit_active_share: f64,
     /// Control periods whose input before the final projection violated a
@@ -108,25 +128,38 @@ pub struct Flight {
 #[error("{0}")]
 pub struct FlightError(pub String);
 
-/// The input limits, for metrics: rows `g u <= h`.
+/// Linear rows `g v <= h` over an `N`-vector, for metrics.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Limits {
+pub struct Rows<const N: usize> {
     /// Rows.
-    pub g: Vec<[f64; NU]>,
+    pub g: Vec<[f64; N]>,
     /// Bounds.
     pub h: Vec<f64>,
 }
 
-impl Limits {
-    /// Largest `g u - h` (negative inside; `-inf` without rows).
-    pub fn excess(&self, u: &[f64; NU]) -> f64 {
+impl<const N: usize> Rows<N> {
+    /// Largest `g v - h` (negative inside; `-inf` without rows).
+    pub fn excess(&self, v: &[f64; N]) -> f64 {
         self.g
             .iter()
             .zip(&self.h)
-            .map(|(g, h)| g.iter().zip(u).map(|(a, b)| a * b).sum::<f64>() - h)
+            .map(|(g, h)| g.iter().zip(v).map(|(a, b)| a * b).sum::<f64>() - h)
             .fold(f64::NEG_INFINITY, f64::max)
     }
 }
+
+/// The input limits, for metrics: rows `g u <= h`, V.
+pub type Limits = Rows<NU>;
+
+/// The spec's state limits (`[mpc.state_limits]`, as stored in
+/// [`StateLimits`](crate::spec::StateLimits): SI states), for metrics: rows
+/// `G_x x <= h_x` over the controller state `[dx, dy, dz, u, v, w, phi,
+/// theta, p, q]`; no rows without state limits.
+pub type StateRows = Rows<NSIGMA>;
+
+/// A state row counts as violated when `G_x x - h_x` exceeds this, in the
+/// row's units (strict: rounding only).
+pub const STATE_LIMIT_TOLERANCE: f64 = 1e-9;
 
 /// How to fly.
 pub struct Setup<'a> {
@@ -137,6 +170,8 @@ pub struct Setup<'a> {
     pub rate_hz: f64,
     /// Input limits.
     pub limits: &'a Limits,
+    /// State limits (none: no rows).
+    pub state_limits: &'a StateRows,
 }
 
 /// The controller state's reference: zero position error (the error is
@@ -287,7 +322,7 @@ pub fn fly(
         }
     }
     progress(1.0);
-    let metrics = metrics(&records, scenario, setup.limits, period, g);
+    let metrics = metrics(&records, scenario, setup, period, g);
     Ok(Flight {
         controller: kind,
         rate_hz: setup.rate_hz,
@@ -315,10 +350,11 @@ fn norm(v: &[f64]) -> f64 {
 fn metrics(
     records: &[Record],
     scenario: &Scenario,
-    limits: &Limits,
+    setup: &Setup<'_>,
     period: f64,
     g: f64,
 ) -> Metrics {
+    let limits = setup.limits;
     let n = records.len().max(1) as f64;
     let errors: Vec<f64> = records.iter().map(|r| norm(&r.error())).collect();
     let xy: Vec<f64> = records.iter().map(|r| norm(&r.error()[..2])).collect();
@@ -342,6 +378,17 @@ fn metrics(
         .windows(2)
         .map(|w| (world_velocity(&w[1]) - world_velocity(&w[0])).norm() / period / g)
         .fold(0.0, f64::max);
+    let max_abs_deg = |i: usize| {
+        records
+            .iter()
+            .map(|r| r.x[i].abs().to_degrees())
+            .fold(0.0, f64::max)
+    };
+    let rows = setup.state_limits;
+    let state_excess: Vec<f64> = records
+        .iter()
+        .map(|r| rows.excess(&controller_state(&r.x, &r.reference.position)))
+        .collect();
     Metrics {
         rms_position: rms(&errors),
         max_position: errors.iter().copied().fold(0.0, f64::max),
@@ -355,6 +402,19 @@ fn metrics(
                     .to_degrees()
             })
             .fold(0.0, f64::max),
+        max_abs_phi_deg: max_abs_deg(idx::PHI),
+        max_abs_theta_deg: max_abs_deg(idx::THETA),
+        time_beyond_state_limit: state_excess
+            .iter()
+            .filter(|e| **e > STATE_LIMIT_TOLERANCE)
+            .count() as f64
+            * period,
+        max_state_limit_excess: (!rows.h.is_empty()).then(|| {
+            state_excess
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max)
+        }),
         limit_active_share: records
             .iter()
             .filter(|r| limits.excess(&r.u) >= -MV)

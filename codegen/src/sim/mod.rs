@@ -22,7 +22,7 @@ use crate::generate::{generate, Generated};
 use crate::model::Model;
 use crate::spec::{ModelSpec, Spec};
 use controller::{build, Design};
-use flight::{fly, Flight, Limits, Setup};
+use flight::{fly, Flight, Limits, Setup, StateRows};
 use plant::Plant;
 use scenario::{ControllerKind, Scenario};
 
@@ -64,6 +64,8 @@ pub struct Simulation {
     pub rate_hz: f64,
     /// The spec's input limits.
     pub limits: Limits,
+    /// The spec's state limits (`[mpc.state_limits]`; no rows without).
+    pub state_limits: StateRows,
 }
 
 impl Simulation {
@@ -105,6 +107,28 @@ impl Simulation {
                 .collect(),
             h: c.h.clone(),
         };
+        let state_limits = match spec.mpc.as_ref().and_then(|m| m.state_limits.as_ref()) {
+            None => StateRows {
+                g: Vec::new(),
+                h: Vec::new(),
+            },
+            Some(l) if l.g.ncols() != tables::NX => {
+                return Err(SimError::Spec {
+                    file,
+                    cause: format!(
+                        "[mpc.state_limits] has {} columns; the simulator's state has {}",
+                        l.g.ncols(),
+                        tables::NX
+                    ),
+                })
+            }
+            Some(l) => StateRows {
+                g: (0..l.rows())
+                    .map(|i| core::array::from_fn(|j| l.g[(i, j)]))
+                    .collect(),
+                h: l.h.clone(),
+            },
+        };
         let generated = generate(&spec)?;
         Ok(Self {
             spec,
@@ -112,6 +136,7 @@ impl Simulation {
             plant,
             rate_hz,
             limits,
+            state_limits,
         })
     }
 
@@ -143,6 +168,7 @@ impl Simulation {
             plant: self.plant,
             rate_hz: self.rate_hz,
             limits: &self.limits,
+            state_limits: &self.state_limits,
         };
         Ok(fly(&setup, scenario, kind, c.as_mut(), progress)?)
     }

@@ -8,11 +8,16 @@ fn cm(v: f64) -> String {
     format!("{:.2} cm", v * 100.0)
 }
 
+/// The state-limit rows of the table for a flight
+/// without state rows.
+pub const NO_STATE_LIMITS: &str = "no state limits";
+
 /// The metrics table: one row per metric, one column per controller, a
-/// rule under the header; every line ends with `\n`.
+/// rule under the header; every line ends with `\n`. The state-limit rows
+/// read [`NO_STATE_LIMITS`] when the spec has none.
 pub fn table(flights: &[Flight]) -> String {
     type Row = (&'static str, fn(&Metrics) -> String);
-    let rows: [Row; 14] = [
+    let rows: [Row; 18] = [
         ("RMS position error", |m| cm(m.rms_position)),
         ("max position error", |m| cm(m.max_position)),
         ("RMS x-y error", |m| cm(m.rms_xy)),
@@ -23,6 +28,20 @@ pub fn table(flights: &[Flight]) -> String {
             _ => "no".to_string(),
         }),
         ("max tilt", |m| format!("{:.1} deg", m.max_tilt_deg)),
+        ("max |phi|", |m| format!("{:.1} deg", m.max_abs_phi_deg)),
+        ("max |theta|", |m| format!("{:.1} deg", m.max_abs_theta_deg)),
+        ("time beyond state limits", |m| {
+            match m.max_state_limit_excess {
+                None => NO_STATE_LIMITS.to_string(),
+                Some(_) => format!("{:.3} s", m.time_beyond_state_limit),
+            }
+        }),
+        ("max state-limit excess (row units)", |m| {
+            match m.max_state_limit_excess {
+                None => NO_STATE_LIMITS.to_string(),
+                Some(e) => format!("{e:.2}"),
+            }
+        }),
         ("peak acceleration", |m| {
             format!("{:.2} g", m.peak_acceleration_g)
         }),
@@ -132,5 +151,41 @@ impl Flight {
             s.push('\n');
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::plot::tests::flight;
+    use crate::sim::scenario::ControllerKind;
+
+    fn row<'a>(table: &'a str, name: &str) -> &'a str {
+        table
+            .lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("no row {name}: {table}"))
+    }
+
+    #[test]
+    fn the_state_limit_rows_say_when_the_spec_has_none() {
+        let mut with = flight(ControllerKind::MpcAdmm, 0.0, 10);
+        with.metrics.time_beyond_state_limit = 0.25;
+        with.metrics.max_state_limit_excess = Some(0.5);
+        with.metrics.max_abs_phi_deg = 12.34;
+        let without = flight(ControllerKind::HoverLqr, 0.0, 10);
+        let t = table(&[with, without]);
+        let beyond = row(&t, "time beyond state limits");
+        assert!(
+            beyond.contains("0.250 s") && beyond.ends_with(NO_STATE_LIMITS),
+            "{t}"
+        );
+        let excess = row(&t, "max state-limit excess");
+        assert!(
+            excess.contains("0.50") && excess.ends_with(NO_STATE_LIMITS),
+            "{t}"
+        );
+        assert!(row(&t, "max |phi|").contains("12.3 deg"), "{t}");
+        assert!(row(&t, "max |theta|").contains("4.0 deg"), "{t}");
     }
 }
