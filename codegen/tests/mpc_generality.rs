@@ -223,12 +223,13 @@ fn fresh(d: &MpcDesign, lower: &[f64], upper: &[f64]) -> Fresh {
 }
 
 /// Ignored while it fails (issue 20, open): on 2026-12-22 the tuner
-/// accepted 26 of the 30 systems (28 needed), and on system 26 one fresh
-/// state of 194 was 0.33 off against a tolerance of 1.4e-3. Run it with
-/// `cargo test -p gainsched-codegen --test mpc_generality -- --ignored
-/// --nocapture` (about 5 minutes on 2 cores).
+/// accepted 29 of the 30 systems (28 needed; system 6 refused), but on
+/// system 26 (rho 0.215, 8 iterations) one fresh state of 194 was 0.33 off
+/// against a tolerance of 1.4e-3. Run it with `cargo test -p
+/// gainsched-codegen --test mpc_generality -- --ignored --nocapture`
+/// (about 8 minutes on 2 cores).
 #[test]
-#[ignore = "fails: 26 of 30 accepted (issue 20 open); run with --ignored"]
+#[ignore = "fails on one fresh state of system 26 (issue 20 open); run with --ignored"]
 fn the_tuner_accepts_random_systems_and_the_admm_meets_its_tolerance() {
     let mut rng = SplitMix::new(SEED);
     let systems: Vec<(LinearMpc, f64)> = (0..SYSTEMS).map(|i| system(&mut rng, i)).collect();

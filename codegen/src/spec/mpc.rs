@@ -18,7 +18,7 @@
 //!                                     # the narrowest input range (see
 //!                                     # `AdmmConfig::tolerance`)
 //! samples = 200                       # sampled initial states for auto
-//! max_iterations = 100                # largest count auto may choose
+//! max_iterations = 200                # largest count auto may choose
 //! state_tolerance = 0.005             # auto target on the plan's excess
 //!                                     # state-row violation over Clarabel's
 //!                                     # (normalized rows, SI); default: 1 % of
@@ -109,14 +109,16 @@ impl AdmmConfig {
     pub const SIGMA: f64 = 1e-6;
     /// Default number of tuning samples.
     pub const SAMPLES: usize = 200;
-    /// Default largest iteration count `auto` may choose.
-    pub const MAX_ITERATIONS: u32 = 100;
+    /// Default largest iteration count `auto` may choose. With 100, 4 of
+    /// the 30 random systems of `codegen/tests/mpc_generality.rs` were
+    /// refused, three of them for want of iterations; with 200, one.
+    pub const MAX_ITERATIONS: u32 = 200;
 }
 
 impl Default for AdmmConfig {
     /// `rho` and the iteration count chosen by the tuning, OSQP's `alpha`
     /// and `sigma`, tolerances relative to the limits (see the fields), 200
-    /// samples, at most 100 iterations.
+    /// samples, at most 200 iterations.
     fn default() -> Self {
         Self {
             rho: None,
