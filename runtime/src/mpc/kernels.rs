@@ -279,7 +279,10 @@ mod tests {
     #[test]
     fn unrolled_products_keep_the_order_of_the_additions() {
         let a: Vec<f32> = (0..11).map(|i| 1.0 / (i as f32 + 0.7)).collect();
-        let b: Vec<f32> = (0..11).map(|i| (i as f32 * 1.3).sin_cos_free()).collect();
+        // a deterministic spread of values of both signs
+        let b: Vec<f32> = (0..11)
+            .map(|i| ((i * 7) % 11) as f32 * 0.37 - 1.9)
+            .collect();
         for n in 0..=11 {
             let mut want: f32 = 0.25;
             for i in 0..n {
@@ -297,17 +300,6 @@ mod tests {
                 assert_eq!(m[0].to_bits(), dot(&a[..n], &a[..n]).to_bits());
                 assert_eq!(m[1].to_bits(), dot(&b[..n], &a[..n]).to_bits());
             }
-        }
-    }
-
-    /// A deterministic spread of values without `libm`.
-    trait Spread {
-        fn sin_cos_free(self) -> Self;
-    }
-    impl Spread for f32 {
-        fn sin_cos_free(self) -> f32 {
-            let f = self - (self as i32) as f32;
-            (f - 0.5) * 3.7
         }
     }
 }

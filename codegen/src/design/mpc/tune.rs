@@ -414,17 +414,13 @@ pub fn default_tolerance(limits: Limits<'_>) -> f64 {
     }
 }
 
-/// `v > 0` rounded to `digits` significant digits (by a division when the
-/// step is below 1, so that e.g. 0.25 comes out exact).
-fn significant(v: f64, digits: i32) -> f64 {
-    let e = v.log10().floor() as i32 - (digits - 1);
-    if e < 0 {
-        let f = 10f64.powi(-e);
-        (v * f).round() / f
-    } else {
-        let f = 10f64.powi(e);
-        (v / f).round() * f
-    }
+/// `v > 0` rounded to `digits` significant digits, through Rust's exact
+/// decimal formatting (correctly rounded, no `log10` or `powi` from the
+/// platform's libm: the same bits on every machine).
+fn significant(v: f64, digits: usize) -> f64 {
+    format!("{:.*e}", digits.saturating_sub(1), v)
+        .parse()
+        .unwrap_or(v)
 }
 
 /// `max sign u_j` over `G u <= h` (Clarabel, as a linear program); `None`
