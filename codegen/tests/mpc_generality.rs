@@ -222,14 +222,12 @@ fn fresh(d: &MpcDesign, lower: &[f64], upper: &[f64]) -> Fresh {
     f
 }
 
-/// Ignored while it fails (issue 20, open): on 2026-12-22 the tuner
-/// accepted 29 of the 30 systems (28 needed; system 6 refused), but on
-/// system 26 (rho 0.215, 8 iterations) one fresh state of 194 was 0.33 off
-/// against a tolerance of 1.4e-3. Run it with `cargo test -p
-/// gainsched-codegen --test mpc_generality -- --ignored --nocapture`
-/// (about 8 minutes on 2 cores).
+/// Measured on 2026-12-24: 29 of 30 accepted (system 6 refused: it does
+/// not settle within 200 iterations at any rho), every fresh state within
+/// tolerance; about 7 minutes on 2 cores. Before the polish released a
+/// dependent row by the dual exchange rule, system 26 cycled and was 0.33
+/// off on 1 of 194 fresh states.
 #[test]
-#[ignore = "fails on one fresh state of system 26 (issue 20 open); run with --ignored"]
 fn the_tuner_accepts_random_systems_and_the_admm_meets_its_tolerance() {
     let mut rng = SplitMix::new(SEED);
     let systems: Vec<(LinearMpc, f64)> = (0..SYSTEMS).map(|i| system(&mut rng, i)).collect();

@@ -206,6 +206,8 @@ pub struct AdmmParts<'w, T> {
     pub gram: &'w mut [T],
     /// Polish: the multipliers (`NV`).
     pub lambda: &'w mut [T],
+    /// Polish: the last dual-feasible multipliers (`NV`).
+    pub dual: &'w mut [T],
     /// `true` when `x` holds the previous call's plan (for [`Mpc::apply`]).
     pub warm: &'w mut bool,
 }
@@ -242,6 +244,7 @@ pub struct AdmmWorkspace<
     basis: [T; NVV],
     gram: [T; NVV],
     lambda: [T; NV],
+    dual: [T; NV],
     warm: bool,
 }
 
@@ -272,6 +275,7 @@ impl<
             basis: [T::ZERO; NVV],
             gram: [T::ZERO; NVV],
             lambda: [T::ZERO; NV],
+            dual: [T::ZERO; NV],
             warm: false,
         }
     }
@@ -321,6 +325,7 @@ impl<
             basis: &mut self.basis,
             gram: &mut self.gram,
             lambda: &mut self.lambda,
+            dual: &mut self.dual,
             warm: &mut self.warm,
         }
     }
@@ -499,6 +504,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             && p.dx.len() == d.nx
             && p.active.len() == d.nv
             && p.lambda.len() == d.nv
+            && p.dual.len() == d.nv
             && p.basis.len() == d.nv * d.nv
             && p.gram.len() == d.nv * d.nv
             && x.len() == d.nx

@@ -107,13 +107,24 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
     /// polished plan into `p.xt` and returns `true` when it is the QP's
     /// solution; otherwise `false` (`p.xt`, `p.rhs`, `p.zt`, `p.signals`
     /// and the polish buffers are scratch either way; `x`, `z`, `y` are not
-    /// touched). When the guess misses a row (it is violated), holds one
-    /// too many (a negative multiplier) or one the others imply (a zero
-    /// pivot of `B B'`: degenerate vertices, such as the apex of RoboFly's
-    /// `|dA| + |Vo|` diamond, hold more rows than inputs), the most violated
-    /// row is added, the most negative or the dependent one dropped, up to
-    /// [`REFINE`] times: a few steps of a primal-dual active-set method from
-    /// the ADMM's guess.
+    /// touched).
+    ///
+    /// When the guess is not the solution, up to [`REFINE`] steps of a
+    /// dual active-set method follow, from the ADMM's guess and its
+    /// multipliers `y` (Lawson and Hanson's NNLS on the dual, the scheme
+    /// of DAQP, Arnstrom et al. 2022):
+    /// - a violated row is appended to the set, with multiplier zero;
+    /// - when the set's multipliers have negative entries, the last
+    ///   dual-feasible ones (`p.dual`) move toward them until the first
+    ///   reaches zero, and that row is released;
+    /// - a row the others imply (a zero pivot of `B B'`: degenerate
+    ///   vertices, such as the apex of RoboFly's `|dA| + |Vo|` diamond,
+    ///   hold more rows than inputs) is exchanged by [`Self::exchange`].
+    ///
+    /// Measured on 30 random systems (`codegen/tests/mpc_generality.rs`):
+    /// releasing the most negative multiplier, or the dependent row itself,
+    /// cycled between two sets on 7 of 1,891 states of one system, which
+    /// the dual steps do not.
     pub(super) fn polish(&self, p: &mut AdmmParts<'_, T>, d: &MpcDims) -> bool {
         // rows are held as u16 indices: beyond, the polish does not run
         if self.hessian_factor.len() != self.horizon * NU * NU
@@ -123,22 +134,8 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             return false;
         }
         let soft = !self.penalty.is_empty();
-        // V: the soft rows beyond their bound, zt = mu~ on them; g = A~_V'
-        // mu~ and s = L' g (into rhs, for every attempt)
-        for (r, ((zr, ur), w)) in
-            p.z.iter()
-                .zip(p.upper.iter())
-                .zip(p.zt.iter_mut())
-                .enumerate()
-        {
-            let beyond = soft && r % d.rpb < d.rs && *zr > *ur;
-            *w = if beyond { self.mu(r, d) } else { T::ZERO };
-        }
-        self.rows_transposed(p.zt, p.signals, d);
-        p.xt.fill(T::ZERO);
-        causal_transposed(self.signal_gain, p.signals, d.ny, NU, p.xt);
-        self.factor_transposed(p.xt, p.rhs);
-        // W: the rows on their bound, with their rows b_k = L' a_k of B
+        // V: the soft rows beyond their bound, zt = mu~ on them; W: the
+        // rows on their bound, with their rows b_k = L' a_k of B
         let nv = d.nv;
         let mut nw = 0usize;
         for r in 0..d.nr {
@@ -146,6 +143,9 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                 return false;
             };
             let beyond = soft && r % d.rpb < d.rs && zr > ur;
+            if let Some(w) = p.zt.get_mut(r) {
+                *w = if beyond { self.mu(r, d) } else { T::ZERO };
+            }
             if !beyond && zr >= ur {
                 let Some(slot) = p.active.get_mut(nw) else {
                     return false;
@@ -154,47 +154,41 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                 if !self.basis_row(r, nw, p, d) {
                     return false;
                 }
+                // the ADMM's multiplier, the dual step's first point
+                if let (Some(o), Some(y)) = (p.dual.get_mut(nw), p.y.get(r)) {
+                    *o = y.max_of(T::ZERO);
+                }
                 nw += 1;
             }
         }
+        // g = A~_V' mu~ and s = L' g (into rhs, for every attempt)
+        self.rows_transposed(p.zt, p.signals, d);
+        p.xt.fill(T::ZERO);
+        causal_transposed(self.signal_gain, p.signals, d.ny, NU, p.xt);
+        self.factor_transposed(p.xt, p.rhs);
         for _ in 0..=REFINE {
-            match self.attempt(p, d, nw) {
+            let at = self.attempt(p, d, nw);
+            match at {
                 Attempt::Solved => {
                     return true;
                 }
                 Attempt::Add(r) => {
-                    if nw >= p.active.len() {
+                    // appended, so that a row it makes dependent is
+                    // found at it (see `exchange`; a row held twice is
+                    // such a row, and one copy is released)
+                    let (Some(o), Some(l)) = (p.active.get_mut(nw), p.dual.get_mut(nw)) else {
                         return false;
-                    }
-                    // keep W sorted; B's rows move with it
-                    let at = p
-                        .active
-                        .iter()
-                        .take(nw)
-                        .position(|a| usize::from(*a) > r)
-                        .unwrap_or(nw);
-                    for k in (at..nw).rev() {
-                        let v = p.active.get(k).copied().unwrap_or(0);
-                        if let Some(o) = p.active.get_mut(k + 1) {
-                            *o = v;
-                        }
-                        move_row(p.basis, nv, k, k + 1);
-                    }
-                    if let Some(o) = p.active.get_mut(at) {
-                        *o = r as u16;
-                    }
-                    if !self.basis_row(r, at, p, d) {
+                    };
+                    *o = r as u16;
+                    *l = T::ZERO;
+                    if !self.basis_row(r, nw, p, d) {
                         return false;
                     }
                     nw += 1;
                 }
                 Attempt::Drop(k) => {
                     for i in k..nw.saturating_sub(1) {
-                        let v = p.active.get(i + 1).copied().unwrap_or(0);
-                        if let Some(o) = p.active.get_mut(i) {
-                            *o = v;
-                        }
-                        move_row(p.basis, nv, i + 1, i);
+                        move_entry(p, nv, i + 1, i);
                     }
                     nw -= 1;
                 }
@@ -202,6 +196,48 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             }
         }
         false
+    }
+
+    /// Which row to release when row `j` of the set depends on the rows
+    /// before it (`p.gram` holds their factors and row `j` of `L`): `b_j =
+    /// sum c_k b_k` with `c = L^-T l_j`, so the multipliers can move along
+    /// `e_j - c` without changing `B' lambda`. Row `j` is the one appended
+    /// last (or, in the first attempt, the ADMM's), whose multiplier
+    /// grows; the others move until the first with `c_k > 0` reaches zero,
+    /// and that row is released (row `j` when none has: nothing then
+    /// bounds the step). This is the rule of the dual active-set methods
+    /// for a dependent row (Goldfarb and Idnani 1983; DAQP).
+    fn exchange(&self, p: &mut AdmmParts<'_, T>, nw: usize, j: usize) -> usize {
+        let at = |g: &[T], i: usize, k: usize| g.get(i * nw + k).copied().unwrap_or(T::ZERO);
+        // c = L^-T l_j into lambda[..j]
+        for k in (0..j).rev() {
+            let mut c = at(p.gram, j, k);
+            for m in k + 1..j {
+                c -= at(p.gram, m, k) * p.lambda.get(m).copied().unwrap_or(T::ZERO);
+            }
+            if let Some(o) = p.lambda.get_mut(k) {
+                *o = c;
+            }
+        }
+        let mut best: Option<(usize, T)> = None;
+        for (k, (c, o)) in p.lambda.iter().zip(p.dual.iter()).take(j).enumerate() {
+            if *c > T::FEASIBILITY_TOL {
+                let t = *o / *c;
+                if best.is_none_or(|(_, b)| t < b) {
+                    best = Some((k, t));
+                }
+            }
+        }
+        let Some((release, t)) = best else {
+            return j;
+        };
+        for (o, c) in p.dual.iter_mut().zip(p.lambda.iter()).take(j) {
+            *o = (*o - t * *c).max_of(T::ZERO);
+        }
+        if let Some(o) = p.dual.get_mut(j) {
+            *o += t;
+        }
+        release
     }
 
     /// `mu~` of row `r` (zero for rows that are not soft state rows).
@@ -258,7 +294,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             // a row the others imply (the apex of RoboFly's |dA| + |Vo|
             // diamond holds four rows on three inputs): release it, the
             // checks below see it again
-            Err(Pivot::Dependent(k)) => return Attempt::Drop(k),
+            Err(Pivot::Dependent(j)) => return Attempt::Drop(self.exchange(p, nw, j)),
             Err(Pivot::NonFinite) => return Attempt::Fail,
         }
         solve_ldl(p.gram, nw, p.lambda);
@@ -281,34 +317,49 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             .iter()
             .take(nw)
             .fold(T::ONE, |m, v| m.max_of(v.abs()));
-        let mut most_negative: Option<(usize, T)> = None;
+        // the dual step: from the last dual-feasible multipliers toward
+        // these, up to the first that reaches zero (Lawson and Hanson's
+        // NNLS on the dual), which is released
+        let mut step: Option<(usize, T)> = None;
         for k in 0..nw {
             let r = usize::from(p.active.get(k).copied().unwrap_or(0));
             let l = p.lambda.get(k).copied().unwrap_or(T::ZERO);
             if !l.is_finite() {
                 return Attempt::Fail;
             }
-            if l < -tol * lmax && most_negative.is_none_or(|(_, m)| l < m) {
-                most_negative = Some((k, l));
+            if l < -tol * lmax {
+                let o = p.dual.get(k).copied().unwrap_or(T::ZERO);
+                let a = o / (o - l);
+                if step.is_none_or(|(_, b)| a < b) {
+                    step = Some((k, a));
+                }
             }
             if soft && r % d.rpb < d.rs && l > self.mu(r, d) * (T::ONE + tol) {
                 return Attempt::Fail;
             }
         }
-        if let Some((k, _)) = most_negative {
+        for (o, l) in p.dual.iter_mut().zip(p.lambda.iter()).take(nw) {
+            let next = match step {
+                Some((_, a)) => *o + a * (*l - *o),
+                None => *l,
+            };
+            *o = next.max_of(T::ZERO);
+        }
+        if let Some((k, _)) = step {
             return Attempt::Drop(k);
         }
         causal(self.signal_gain, p.xt, d.ny, NU, p.signals);
         self.rows(p.signals, p.zt, d);
-        let mut k = 0usize;
+        // the rows of W hold their bound (to rounding): not checked
+        for a in p.active.iter().take(nw) {
+            let r = usize::from(*a);
+            if let (Some(v), Some(u)) = (p.zt.get_mut(r), p.upper.get(r)) {
+                *v = *u;
+            }
+        }
         let mut worst: Option<(usize, T)> = None;
         for (r, (v, u)) in p.zt.iter().zip(p.upper.iter()).enumerate() {
             let slack = tol * (T::ONE + u.abs() + v.abs());
-            let in_w = k < nw && p.active.get(k).is_some_and(|a| usize::from(*a) == r);
-            if in_w {
-                k += 1;
-                continue;
-            }
             let beyond = soft && r % d.rpb < d.rs && p.z.get(r).is_some_and(|z| *z > *u);
             if !v.is_finite() || (beyond && *v < *u - slack) {
                 return Attempt::Fail;
@@ -343,21 +394,32 @@ fn row_of_matrix<T>(m: &[T], nv: usize, k: usize) -> Option<&[T]> {
     m.get(k * nv..(k + 1) * nv)
 }
 
-/// Moves row `from` of the row-major `nv`-column `m` onto row `to`.
-fn move_row<T: Scalar>(m: &mut [T], nv: usize, from: usize, to: usize) {
-    for c in 0..nv {
-        let v = m.get(from * nv + c).copied().unwrap_or(T::ZERO);
-        if let Some(o) = m.get_mut(to * nv + c) {
-            *o = v;
+/// Moves entry `from` of the set (its row, its multiplier and its row of
+/// `B`, `nv` wide) onto entry `to`.
+fn move_entry<T: Scalar>(p: &mut AdmmParts<'_, T>, nv: usize, from: usize, to: usize) {
+    move_row(p.active, 1, from, to);
+    move_row(p.dual, 1, from, to);
+    move_row(p.basis, nv, from, to);
+}
+
+/// Moves row `from` of the row-major `width`-column `m` onto row `to`.
+fn move_row<E: Copy>(m: &mut [E], width: usize, from: usize, to: usize) {
+    for c in 0..width {
+        if let Some(v) = m.get(from * width + c).copied() {
+            if let Some(o) = m.get_mut(to * width + c) {
+                *o = v;
+            }
         }
     }
 }
 
 /// Refinement steps of the polish's active set. Measured on the shipped
-/// envelope: the tuner needs 66 iterations with 6 or 8 steps, 33 with 10,
-/// 12 or 16; each step costs about 30,000 instructions on a Cortex-M4F
-/// when many rows are held, so the worst case is `REFINE + 1` of them.
-pub(super) const REFINE: usize = 10;
+/// envelope with the dual steps: with 10, the tuner chose 21 iterations
+/// and 1 of the 1,000 fresh states of `codegen/tests/mpc.rs` needed 12
+/// steps (it was 2 V off); with 16 it chooses 24 and none is off. Each
+/// step costs about 25,000 instructions on a Cortex-M4F when many rows
+/// are held, so the worst case is `REFINE + 1` of them.
+pub(super) const REFINE: usize = 16;
 
 /// Why [`ldl`] stopped.
 enum Pivot {

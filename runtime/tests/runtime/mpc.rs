@@ -594,8 +594,8 @@ impl<const NU: usize, const NC: usize> Problem<NU, NC> {
 }
 
 /// Memory over `Vec`s, as host tools implement it: `x, xt, rhs, z, y, zt,
-/// upper, signals, back, dx` and the warm flag.
-struct VecMemory<T>([Vec<T>; 13], Vec<u16>, bool);
+/// upper, signals, back, dx`, the polish's buffers and the warm flag.
+struct VecMemory<T>([Vec<T>; 14], Vec<u16>, bool);
 
 impl<T: Scalar> VecMemory<T> {
     fn new<const NU: usize, const NC: usize>(t: &Mpc<'_, T, NU, NC>) -> Self {
@@ -614,6 +614,7 @@ impl<T: Scalar> VecMemory<T> {
             d.nv * d.nv,
             d.nv * d.nv,
             d.nv,
+            d.nv,
         ];
         Self(sizes.map(|n| vec![T::ZERO; n]), vec![0; d.nv], false)
     }
@@ -621,7 +622,8 @@ impl<T: Scalar> VecMemory<T> {
 
 impl<T> AdmmMemory<T> for VecMemory<T> {
     fn parts(&mut self) -> AdmmParts<'_, T> {
-        let [x, xt, rhs, z, y, zt, upper, signals, back, dx, basis, gram, lambda] = &mut self.0;
+        let [x, xt, rhs, z, y, zt, upper, signals, back, dx, basis, gram, lambda, dual] =
+            &mut self.0;
         AdmmParts {
             x,
             xt,
@@ -637,6 +639,7 @@ impl<T> AdmmMemory<T> for VecMemory<T> {
             basis,
             gram,
             lambda,
+            dual,
             warm: &mut self.2,
         }
     }

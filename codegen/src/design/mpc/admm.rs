@@ -354,6 +354,7 @@ pub struct VecMemory<T> {
     basis: Vec<T>,
     gram: Vec<T>,
     lambda: Vec<T>,
+    dual: Vec<T>,
     warm: bool,
 }
 
@@ -376,6 +377,7 @@ impl<T: Scalar> VecMemory<T> {
             basis: zeros(nv * nv),
             gram: zeros(nv * nv),
             lambda: zeros(nv),
+            dual: zeros(nv),
             warm: false,
         }
     }
@@ -403,6 +405,7 @@ impl<T> AdmmMemory<T> for VecMemory<T> {
             basis: &mut self.basis,
             gram: &mut self.gram,
             lambda: &mut self.lambda,
+            dual: &mut self.dual,
             warm: &mut self.warm,
         }
     }
