@@ -7,7 +7,9 @@
 //! target/release/examples/mpc_timing EXPORT.json
 //! ```
 //!
-//! Rebuilds the MPC from the spec named in the file with its blocks, solves
+//! Rebuilds the MPC from the spec named in the file with its blocks and
+//! the export's `rho` and iteration count (checking that its first inputs
+//! are the export's, bit for bit), solves
 //! every instance (every solve starts cold: the worst case a fixed
 //! iteration count has to cover), and prints one JSON object: per-solve
 //! nanoseconds (minimum over repeats per instance, the ADMM's in rounds over
@@ -71,7 +73,15 @@ fn run(path: &Path) -> Result<Value, String> {
                 .ok_or("a block is not a count")
         })
         .collect::<Result<_, _>>()?;
-    let spec = Spec::read(Path::new(spec_path)).map_err(|e| e.to_string())?;
+    let mut spec = Spec::read(Path::new(spec_path)).map_err(|e| e.to_string())?;
+    // the export's tuning, pinned: the same tables without the rho search
+    let admm = &v["admm"];
+    let (Some(rho), Some(k)) = (admm["rho"].as_f64(), admm["iterations"].as_u64()) else {
+        return Err("export has no admm.rho and admm.iterations".into());
+    };
+    let cfg = spec.mpc.as_mut().ok_or("the spec has no [mpc]")?;
+    cfg.admm.rho = Some(rho);
+    cfg.admm.iterations = Some(u32::try_from(k).map_err(|e| e.to_string())?);
     let d = mpc::design(&spec, Some(&blocks)).map_err(|e| e.to_string())?;
     let inst = v["instances"].as_array().ok_or("export has no instances")?;
     let vecs = |key: &str| -> Result<Vec<Vec<f64>>, String> {
@@ -85,6 +95,20 @@ fn run(path: &Path) -> Result<Value, String> {
             .collect()
     };
     let (x0s, dx0s) = (vecs("x0")?, vecs("dx0")?);
+    // the tables timed are the export's: the same first inputs, bit for bit
+    let check = d.runner().map_err(|e| e.to_string())?;
+    for (i, (x0, e)) in x0s.iter().zip(inst).enumerate() {
+        let want: Vec<f64> = e["admm"]["u0"]
+            .as_array()
+            .map(|a| a.iter().filter_map(Value::as_f64).collect())
+            .ok_or_else(|| format!("instance {i} without admm.u0"))?;
+        let got = check.run(x0, &d.x_trim, &mut check.memory(), None).u0;
+        if got != want {
+            return Err(format!(
+                "instance {i}: the rebuilt ADMM gives {got:?}, the export {want:?}"
+            ));
+        }
+    }
     let admm = admm_times(&d, &x0s)?;
     let host = HostSolver::new(&d.qp);
     let clarabel: Vec<f64> = dx0s

@@ -10,7 +10,7 @@ Run from the repository root, after `bash tests/python/venv.sh`,
         --timing-bin target/release/examples/mpc_timing FILE [FILE ...] [--json] \\
         [--rounds R] [--repeats K]
 
-For each export file (format "gainsched-mpc-qp/2", read and validated by
+For each export file (format "gainsched-mpc-qp/3" or /2, read and validated by
 check_osqp.load_export; a malformed file exits 2):
 
 1. runs `TIMING_BIN FILE`, which prints one JSON object with the per-solve
@@ -60,14 +60,20 @@ saturated LQR; their share is printed next to the export's `hard_share` (the
 tuning sample's) and the share flagged `state_active`, with the ADMM's and
 OSQP's worst first-input errors on them.
 
-TinyMPC: the issue asks to run TinyMPC with state boxes on instances that use
-boxes only and to report its iterations and time at equal first-input
-accuracy. A format-2 export holds no plant (A_d, B_d, Q, R), which
-TinyMPC's per-tick formulation needs, and no box-only instance has been
-exported (the shipped spec's state limits are an octagon in (phi, theta),
-its input limits a polytope, its QP move-blocked); so TinyMPC is not run,
-and one line per file says why (whether tinympc is importable, and which
-of the export's limits are not boxes).
+TinyMPC (bench_tinympc.py, which documents how its QP differs from ours):
+where `import tinympc` works (tinympc is pinned in bench-requirements.txt,
+in a venv of its own: `python3 -m venv target/bench-venv &&
+target/bench-venv/bin/pip install -r tests/python/bench-requirements.txt`,
+then run this script with target/bench-venv/bin/python) and the export is
+box-only with one-tick blocks and carries the plant (format 3; for instance
+`gainsched mpc tests/specs/robofly-mpc-boxes.toml --export-qp FILE`),
+TinyMPC is set up on the exported plant with the boxes and solves every
+instance cold; printed per rho: the gap between its QP and ours, its
+fewest fixed iterations and loosest tolerance at which every first input is
+within admm.tolerance of Clarabel's, its iterations and median time per
+solve, and the best rho's ratios to the ADMM and OSQP above. Elsewhere one
+line per file says why it is not run (tinympc not importable, or which of
+the export's limits are not boxes, the blocks, no plant).
 
 Prints a table per file: blocks N, instances, ADMM iterations, ADMM and
 Clarabel median ns (from the timing program), OSQP's eps, OSQP's median
@@ -97,6 +103,7 @@ import numpy as np
 
 sys.dont_write_bytecode = True  # no __pycache__ in the source tree
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bench_tinympc  # noqa: E402
 from check_osqp import OsqpQp, load_all, project_inputs  # noqa: E402
 
 EPS_LADDER = tuple(10.0 ** -k for k in range(1, 9))  # 1e-1 ... 1e-8, loosest first
@@ -263,38 +270,12 @@ def tinympc_status():
     try:
         import tinympc  # noqa: F401
     except ImportError:
-        return False, ("tinympc is not installed in this venv (not in requirements.txt: "
-                       "tinympc 0.0.8 on PyPI is a source distribution only and pins "
-                       "scipy < 1.12 for CPython < 3.13, against the pinned scipy "
-                       f"{__import__('scipy').__version__})")
+        return False, ("tinympc is not importable in this venv (it is pinned in "
+                       "tests/python/bench-requirements.txt, for a venv of its own: tinympc "
+                       "0.0.8 pins scipy < 1.12 for CPython < 3.13, against the test venv's "
+                       f"scipy {__import__('scipy').__version__})")
     version = getattr(__import__("tinympc"), "__version__", "unknown version")
     return True, f"tinympc {version} is importable"
-
-
-def tinympc_note(e, status):
-    """One line: why TinyMPC is not run on this export."""
-    _, why_module = status
-    reasons = []
-    multi = [i for i in range(e["nc"]) if np.count_nonzero(e["G"][i]) > 1]
-    if multi:
-        reasons.append(f"the input limits are not a box ({len(multi)} of {e['nc']} rows of G "
-                       "involve several inputs)")
-    sr = e["state_rows"]
-    if len(sr):
-        # block 0's state rows; a box has two opposite rows per limited direction
-        rpb = e["nr"] // e["horizon"]
-        first = [r for r in sr if r < rpb]
-        rank = int(np.linalg.matrix_rank(e["E"][first])) if first else 0
-        if len(first) != 2 * rank:
-            reasons.append(f"the state rows are not a box ({len(first)} rows per block over "
-                           f"{rank} directions; a box has 2 per direction)")
-    if any(m != 1 for m in e["blocks"]):
-        reasons.append(f"the QP is move-blocked ({e['blocks']}), TinyMPC plans every tick")
-    head = f"TinyMPC: not run on {os.path.basename(e['path'])}: "
-    if reasons:
-        head += "it has no box-only instances (" + "; ".join(reasons) + "), and "
-    return (head + "format 2 carries no plant (A_d, B_d, Q, R), which TinyMPC's formulation "
-            f"needs; {why_module}")
 
 
 def bench_file(osqp, e, binary, repeats, rounds, log):
@@ -453,7 +434,14 @@ def print_table(rows, meta):
               f"{e2(a['hard_osqp_worst_u0_error'])}; ADMM on the others "
               f"{e2(a['easy_admm_worst_u0_error'])}")
     for r in rows:
-        print(r["tinympc"])
+        t = r["tinympc"]
+        if isinstance(t, str):
+            print(t)
+            continue
+        for line in bench_tinympc.lines(t, r["admm"]["ns"]["median"], r["admm"]["iterations"],
+                                        r["osqp"]["solve_time_ns"]["median"],
+                                        os.path.basename(r["file"])):
+            print(line)
 
 
 def main():
@@ -486,9 +474,12 @@ def main():
 
     load_start = os.getloadavg()[0]
     rows = [bench_file(osqp, e, binary, args.repeats, args.rounds, log) for e in exports]
-    tiny = tinympc_status()
+    importable, why = tinympc_status()
     for e, r in zip(exports, rows):
-        r["tinympc"] = tinympc_note(e, tiny)
+        r["tinympc"] = bench_tinympc.note(e, importable, why)
+        if r["tinympc"] is None:
+            import tinympc
+            r["tinympc"] = bench_tinympc.bench(tinympc, osqp, e, args.repeats, log)
     cpu, cores = machine()
     meta = {"cpu": cpu, "cores": cores, "osqp": osqp.__version__, "numpy": np.__version__,
             "scipy": scipy.__version__, "repeats": args.repeats, "rounds": args.rounds,

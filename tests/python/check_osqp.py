@@ -8,7 +8,7 @@ more export files (for instance the spec's blocks and a longer blocking):
         --export-qp target/mpc-qp-spec.json --samples 200
     target/py-venv/bin/python tests/python/check_osqp.py target/mpc-qp-spec.json [FILE ...]
 
-An export (format "gainsched-mpc-qp/2") holds the MPC QP of one operating
+An export (format "gainsched-mpc-qp/3", or /2, read alike) holds the MPC QP of one operating
 point in the corrections c (N*nu variables, one correction of nu inputs per
 move block) to the loop's LQR u = u_trim + c_j - K dx:
 
@@ -22,6 +22,10 @@ solution (status, c, first input u0, objective, state_violation) and the
 runtime ADMM's answer (first input u0 after the runtime's exact projection
 onto the input limits G u <= h, its plan of N corrections, iterations,
 status). The first input of a plan c is u_trim + c[0:nu] - K dx0.
+Format 3 adds `plant`: the control tick's A_d, B_d, the weights Q, R and the
+DARE solution P (SI, deviations from x_ref and u_trim) the QP is condensed
+from (codegen/src/design/mpc/json.rs); format 2 files, which lack it, are
+read as before (the plant checks below are skipped).
 
 Each instance is solved again by OSQP, set up afresh for every instance
 (scipy.sparse CSC; OSQP reads only the upper triangle of P), as a QP in
@@ -109,7 +113,11 @@ always hard); the bounds b + E dx0 the same for every instance to 1e-12
 the reference); and for each row i of the input limits, a hard row r with
 A_r = [G_i, 0, ..., 0], E_r = -G_i K and bound max(0, h_i - G_i u_trim) to
 1e-9 (1 + |G_i| + |G_i K|): the first block's actuator rows are G (u_trim +
-c[0:nu] - K dx0) <= h, the first input the checks use.
+c[0:nu] - K dx0) <= h, the first input the checks use. With a plant (format
+3), W = R + B_d'P B_d: the DARE residual |A_d'P A_d - P - A_d'P B_d W^-1
+B_d'P A_d + Q|_F <= 1e-9 (|A_d'P A_d|_F + |P|_F + |Q|_F), K = W^-1 B_d'P
+A_d and H = 2 blkdiag(m_j W) to 1e-9 relative to their largest entry: the
+plant is the one the QP was condensed from (predict.rs).
 
 Prints one line per failing instance (at most 10 per file; with --verbose a
 line for every instance, with its active state rows), one summary line per
@@ -141,7 +149,8 @@ import sys
 import numpy as np
 import scipy.sparse as spa
 
-FORMAT = "gainsched-mpc-qp/2"
+FORMAT = "gainsched-mpc-qp/3"
+FORMATS = ("gainsched-mpc-qp/2", FORMAT)  # what load_export reads; 3 adds `plant`
 OSQP_EPS_LADDER = (1e-10, 1e-9, 1e-8)  # tried in turn until OSQP reports "solved"
 OSQP_MAX_ITER = 100_000
 TOL_C_EPS = 1e-9  # tol_c = TOL_C_EPS cond(H) max(1, |c_clarabel|_inf)
@@ -154,6 +163,7 @@ TOL_CONSISTENT = 1e-6  # dx0 = x0 - x_ref, clarabel.u0 = u_trim + c[0:nu] - K dx
 TOL_CONSISTENT_J = 1e-10  # clarabel.objective = J(clarabel.c), same formula in f64
 TOL_SYMMETRIC = 1e-9  # |H - H'|_max <= TOL_SYMMETRIC |H|_max
 TOL_INPUT_ROWS = 1e-9  # the first block's actuator rows vs G, h, K, u_trim
+TOL_PLANT = 1e-9  # format 3: DARE residual, K and H from the plant (relative)
 MIN_INSTANCES = 200
 MIN_STATE_ACTIVE_SHARE = 0.30
 MAX_PRINTED_FAILURES = 10  # per file
@@ -245,8 +255,9 @@ def load_export(path):
     except ValueError as e:
         raise Malformed(f"not JSON: {e}")
     fmt = _key(doc, "format", "")
-    if fmt != FORMAT:
-        raise Malformed(f"format is {json.dumps(fmt)[:60]}, expected \"{FORMAT}\"")
+    if fmt not in FORMATS:
+        raise Malformed(f"format is {json.dumps(fmt)[:60]}, expected one of "
+                        + ", ".join(f'"{f}"' for f in FORMATS))
     spec = _string(_key(doc, "spec", ""), "spec")
     point = _string(_key(doc, "point", ""), "point")
     blocks = _key(doc, "blocks", "")
@@ -257,8 +268,14 @@ def load_export(path):
     every = _integer(_key(doc, "every", ""), "every")
     nx, nu = (_integer(_key(doc, k, ""), k) for k in ("nx", "nu"))
     nv = n * nu
-    e = {"path": path, "spec": spec, "point": point, "blocks": blocks, "horizon": n,
-         "every": every, "nx": nx, "nu": nu, "nv": nv}
+    e = {"path": path, "format": fmt, "spec": spec, "point": point, "blocks": blocks,
+         "horizon": n, "every": every, "nx": nx, "nu": nu, "nv": nv, "plant": None}
+    if fmt == FORMAT:
+        pl = _key(doc, "plant", "")
+        e["plant"] = {k: _matrix(_key(pl, k, "plant"), r, c, f"plant.{k}", w)
+                      for k, r, c, w in (("A_d", nx, nx, "nx x nx"), ("B_d", nx, nu, "nx x nu"),
+                                         ("Q", nx, nx, "nx x nx"), ("R", nu, nu, "nu x nu"),
+                                         ("P", nx, nx, "nx x nx"))}
     for k, m in (("states", nx), ("inputs", nu)):
         names = _key(doc, k, "")
         if not isinstance(names, list) or len(names) != m:
@@ -605,7 +622,30 @@ def check_file_data(e):
         if not found:
             problems.append(f"no hard row is the first block's actuator row {i} "
                             f"(A_r = [G_{i}, 0], E_r = -G_{i} K, bound h_{i} - G_{i} u_trim)")
+    if e["plant"] is not None:
+        problems += check_plant(e)
     return problems
+
+
+def check_plant(e):
+    """Format 3: the plant is the one H and K were made from (see the module docs)."""
+    pl = e["plant"]
+    a, b, q, r, p = (pl[k] for k in ("A_d", "B_d", "Q", "R", "P"))
+    w = r + b.T @ p @ b
+    bpa = b.T @ p @ a
+    res = a.T @ p @ a - p - bpa.T @ np.linalg.solve(w, bpa) + q
+    scale = np.linalg.norm(a.T @ p @ a) + np.linalg.norm(p) + np.linalg.norm(q)
+    want_h = np.kron(np.diag(2.0 * np.array(e["blocks"], dtype=float)), w)
+    out = []
+    for what, err, tol in (
+            ("DARE residual of plant", np.linalg.norm(res), TOL_PLANT * scale),
+            ("K - W^-1 B_d'P A_d", np.abs(e["K"] - np.linalg.solve(w, bpa)).max(),
+             TOL_PLANT * np.abs(e["K"]).max()),
+            ("H - 2 blkdiag(m_j W)", np.abs(e["H"] - want_h).max(),
+             TOL_PLANT * np.abs(e["H"]).max())):
+        if not err <= tol:
+            out.append(f"{what}: {err:.3e} > {tol:.3e}")
+    return out
 
 
 def ranges(rows):

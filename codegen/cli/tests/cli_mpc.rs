@@ -118,7 +118,22 @@ fn export_writes_instances_with_both_solutions() {
     );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
-    assert_eq!(v["format"], "gainsched-mpc-qp/2");
+    assert_eq!(v["format"], "gainsched-mpc-qp/3");
+    // the one-tick plant: 10 states, 3 inputs
+    for (key, rows, cols) in [
+        ("A_d", 10, 10),
+        ("B_d", 10, 3),
+        ("Q", 10, 10),
+        ("R", 3, 3),
+        ("P", 10, 10),
+    ] {
+        let m = v["plant"][key].as_array().unwrap();
+        assert_eq!(m.len(), rows, "plant.{key}");
+        assert!(
+            m.iter().all(|r| r.as_array().unwrap().len() == cols),
+            "plant.{key}"
+        );
+    }
     assert_eq!(v["blocks"], serde_json::json!([8, 16, 32]));
     assert_eq!(v["H"].as_array().unwrap().len(), 9);
     // 8 tilt rows and 6 actuator rows per block

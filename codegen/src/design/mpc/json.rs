@@ -12,8 +12,11 @@ use crate::spec::Spec;
 use serde_json::{json, Value};
 
 /// The `format` of [`MpcDesign::export_qp`]'s document (read by
-/// `tests/python/check_osqp.py`).
-pub const QP_FORMAT: &str = "gainsched-mpc-qp/2";
+/// `tests/python/check_osqp.py`). Format 3 is format 2 plus the key
+/// `plant`: the one-tick prediction model and weights the QP is condensed
+/// from (for solvers that take a plant instead of a condensed QP, such as
+/// TinyMPC in `tests/python/bench_tinympc.py`).
+pub const QP_FORMAT: &str = "gainsched-mpc-qp/3";
 
 /// Seed of the exported instances (differs from the tuning seed, so the
 /// export tests states the tuning never saw).
@@ -106,6 +109,16 @@ impl MpcDesign {
     /// ADMM settings, and per instance the initial state, `b`, and
     /// Clarabel's and the ADMM's answers. The states are the tuning's kind
     /// (hard and easy ones, [`tune::samples`]) with a seed of their own.
+    ///
+    /// `plant` holds what the QP is condensed from, in the model's units
+    /// (SI) and in deviations from the trim (`x_ref`, `u_trim`): the control
+    /// tick's `A_d` (`nx x nx`) and `B_d` (`nx x nu`) of `x+ = A_d x + B_d
+    /// du`, the stage weights `Q` (`nx x nx`) and `R` (`nu x nu`), and the
+    /// DARE solution `P` (`nx x nx`) of `(A_d, B_d, Q, R)`, the terminal
+    /// weight; the DARE's gain is the top-level `K`. With one-tick blocks
+    /// the QP's cost `x0'P x0 + sum_t c_t'(R + B_d'P B_d) c_t` is then the
+    /// standard `sum_(t<N) (x_t'Q x_t + du_t'R du_t) + x_N'P x_N` with `du_t
+    /// = c_t - K x_t` (see [`super::predict`]).
     pub fn export_qp(&self, spec: &Spec, samples: usize) -> Result<Value, SolveError> {
         let inp = tune::TuneInput {
             qp: &self.qp,
@@ -177,6 +190,13 @@ impl MpcDesign {
             "penalty": self.qp.penalty,
             "x_ref": self.x_trim,
             "u_trim": self.u_trim,
+            "plant": {
+                "A_d": rows(&self.a_d),
+                "B_d": rows(&self.b_d),
+                "Q": rows(&self.q),
+                "R": rows(&self.r),
+                "P": rows(&self.lqr.p),
+            },
             "input_constraints": { "G": rows(&self.g), "h": self.h },
             "admm": {
                 "rho": t.rho,

@@ -143,6 +143,8 @@ impl LinearMpc {
             u_trim: self.u_trim.clone(),
             a_d: self.a_d.clone(),
             b_d: self.b_d.clone(),
+            q: self.q.clone(),
+            r: self.r.clone(),
             lqr,
             qp,
             every: self.every,

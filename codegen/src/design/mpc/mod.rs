@@ -164,6 +164,10 @@ pub struct MpcDesign {
     pub a_d: Mat<f64>,
     /// `B_d`.
     pub b_d: Mat<f64>,
+    /// The stage state weight `Q` of the MPC (and of its LQR), SI.
+    pub q: Mat<f64>,
+    /// The stage input weight `R` of the MPC (and of its LQR), SI.
+    pub r: Mat<f64>,
     /// The LQR for the MPC's weights (its `P` is the terminal weight).
     pub lqr: RiccatiSolution,
     /// The QP in the corrections of the pre-stabilized loop, with the state
@@ -313,6 +317,8 @@ pub fn design(spec: &Spec, blocks: Option<&[usize]>) -> Result<MpcDesign, MpcErr
         u_trim: op.trim.u,
         a_d: op.design_a,
         b_d: op.design_b,
+        q: cfg.q.clone(),
+        r: cfg.r.clone(),
         lqr: op.lqr,
         qp,
         every,
