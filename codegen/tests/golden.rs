@@ -2,6 +2,7 @@
 //! `schedules/<name>.rs` byte for byte. They change only on purpose:
 //! `GAINSCHED_BLESS=1 cargo test -p gainsched-codegen --test golden`
 //! rewrites them; otherwise a mismatch prints the differing lines and fails.
+//! The benchmark specs of `tests/specs` must parse.
 
 use gainsched_codegen::generate::{generate, write_if_changed};
 use gainsched_codegen::spec::Spec;
@@ -70,4 +71,23 @@ fn checked_in_schedules_match_their_specs() {
         "{}\n(if the change is intended: GAINSCHED_BLESS=1 cargo test -p gainsched-codegen --test golden)",
         stale.join("\n\n")
     );
+}
+
+/// The benchmark specs of `tests/specs` (not shipped, read by
+/// `tests/python/bench_mpc_vs_osqp.py` through their exports) stay valid
+/// specs with an MPC; designing them is the benchmark's cost, not the
+/// tests'.
+#[test]
+fn benchmark_specs_parse() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/specs");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let path = e.unwrap().path();
+        if path.extension().is_some_and(|x| x == "toml") {
+            let spec = Spec::read(&path).unwrap_or_else(|e| panic!("{e}"));
+            assert!(spec.mpc.is_some(), "{} has no [mpc]", path.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 1, "no spec in {}", dir.display());
 }
