@@ -173,9 +173,9 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                     return true;
                 }
                 Attempt::Add(r) => {
-                    // appended, so that a row it makes dependent is
-                    // found at it (see `exchange`; a row held twice is
-                    // such a row, and one copy is released)
+                    // appended, so that a dependency it creates is
+                    // found at it (see `exchange`); held rows are never
+                    // added again (`attempt` sets them to their bound)
                     let (Some(o), Some(l)) = (p.active.get_mut(nw), p.dual.get_mut(nw)) else {
                         return false;
                     };
