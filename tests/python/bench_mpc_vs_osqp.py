@@ -274,7 +274,7 @@ def tinympc_status():
                        "tests/python/bench-requirements.txt, for a venv of its own: tinympc "
                        "0.0.8 pins scipy < 1.12 for CPython < 3.13, against the test venv's "
                        f"scipy {__import__('scipy').__version__})")
-    version = getattr(__import__("tinympc"), "__version__", "unknown version")
+    version = bench_tinympc.tinympc_version()
     return True, f"tinympc {version} is importable"
 
 

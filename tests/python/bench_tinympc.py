@@ -93,6 +93,15 @@ TOL_DIRECTION = 1e-9  # a box row's other entries, relative to its largest
 TOL_VIOLATION = 1e-9  # Clarabel's state_violation above which the hard boxes cannot match
 
 
+def tinympc_version():
+    """The installed tinympc's version (the package has no __version__)."""
+    from importlib import metadata
+    try:
+        return metadata.version("tinympc")
+    except metadata.PackageNotFoundError:
+        return "of unknown version"
+
+
 def plant(e):
     return e.get("plant")
 
@@ -377,7 +386,7 @@ def bench(tinympc, osqp, e, repeats, log):
             "plant_check_worst": max(plant_err) if plant_err else None,
             "plant_check_unsolved": plant_unsolved,
             "shipped_gap": shipped_gap, "tolerance": tol,
-            "version": getattr(tinympc, "__version__", None)}
+            "version": tinympc_version()}
 
 
 def lines(r, admm_ns, admm_iterations, osqp_ns, name):
