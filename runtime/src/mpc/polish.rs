@@ -167,8 +167,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         causal_transposed(self.signal_gain, p.signals, d.ny, NU, p.xt);
         self.factor_transposed(p.xt, p.rhs);
         for _ in 0..=REFINE {
-            let at = self.attempt(p, d, nw);
-            match at {
+            match self.attempt(p, d, nw) {
                 Attempt::Solved => {
                     return true;
                 }
@@ -292,8 +291,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         match ldl(p.gram, nw) {
             Ok(()) => {}
             // a row the others imply (the apex of RoboFly's |dA| + |Vo|
-            // diamond holds four rows on three inputs): release it, the
-            // checks below see it again
+            // diamond holds four rows on three inputs): exchange it
             Err(Pivot::Dependent(j)) => return Attempt::Drop(self.exchange(p, nw, j)),
             Err(Pivot::NonFinite) => return Attempt::Fail,
         }
@@ -416,9 +414,10 @@ fn move_row<E: Copy>(m: &mut [E], width: usize, from: usize, to: usize) {
 /// Refinement steps of the polish's active set. Measured on the shipped
 /// envelope with the dual steps: with 10, the tuner chose 21 iterations
 /// and 1 of the 1,000 fresh states of `codegen/tests/mpc.rs` needed 12
-/// steps (it was 2 V off); with 16 it chooses 24 and none is off. Each
-/// step costs about 25,000 instructions on a Cortex-M4F when many rows
-/// are held, so the worst case is `REFINE + 1` of them.
+/// steps (it was 2 V off); with 16 it chooses 24 and none is off. A step
+/// cost about 30,000 instructions on a Cortex-M4F with many rows held
+/// (measured on 2026-12-22, before the dual steps), so the worst case is
+/// `REFINE + 1` of them.
 pub(super) const REFINE: usize = 16;
 
 /// Why [`ldl`] stopped.
