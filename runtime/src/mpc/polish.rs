@@ -414,11 +414,15 @@ fn move_row<E: Copy>(m: &mut [E], width: usize, from: usize, to: usize) {
 /// Refinement steps of the polish's active set. Measured on the shipped
 /// envelope with the dual steps: with 10, the tuner chose 21 iterations
 /// and 1 of the 1,000 fresh states of `codegen/tests/mpc.rs` needed 12
-/// steps (it was 2 V off); with 16 it chooses 24 and none is off. A step
-/// cost about 30,000 instructions on a Cortex-M4F with many rows held
-/// (measured on 2026-12-22, before the dual steps), so the worst case is
-/// `REFINE + 1` of them.
-pub(super) const REFINE: usize = 16;
+/// steps (it was 2 V off); with 16 it chose 24 (at `rho = 1`); with 24 it
+/// chooses 18 (at `rho = 2.15`), and 32 or 64 do not go lower. More steps
+/// let fewer iterations do: the polish finishes what the ADMM starts. In
+/// QEMU (2026-12-24) the worst cold solve with a limit active went from
+/// 555,030 instructions (16) to 492,120 (24), the unconstrained one from
+/// 303,768 to 240,798. A step costs about 30,000 instructions on a
+/// Cortex-M4F with many rows held, so the worst case is `REFINE + 1` of
+/// them.
+pub(super) const REFINE: usize = 24;
 
 /// Why [`ldl`] stopped.
 enum Pivot {
