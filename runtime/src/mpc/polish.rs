@@ -119,7 +119,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
     ///   reaches zero, and that row is released;
     /// - a row the others imply (a zero pivot of `B B'`: degenerate
     ///   vertices, such as the apex of RoboFly's `|dA| + |Vo|` diamond,
-    ///   hold more rows than inputs) is exchanged by [`Self::exchange`].
+    ///   hold more rows than inputs) is exchanged by [`exchange`].
     ///
     /// Measured on 30 random systems (`codegen/tests/mpc_generality.rs`):
     /// releasing the most negative multiplier, or the dependent row itself,
@@ -197,48 +197,6 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         false
     }
 
-    /// Which row to release when row `j` of the set depends on the rows
-    /// before it (`p.gram` holds their factors and row `j` of `L`): `b_j =
-    /// sum c_k b_k` with `c = L^-T l_j`, so the multipliers can move along
-    /// `e_j - c` without changing `B' lambda`. Row `j` is the one appended
-    /// last (or, in the first attempt, the ADMM's), whose multiplier
-    /// grows; the others move until the first with `c_k > 0` reaches zero,
-    /// and that row is released (row `j` when none has: nothing then
-    /// bounds the step). This is the rule of the dual active-set methods
-    /// for a dependent row (Goldfarb and Idnani 1983; DAQP).
-    fn exchange(&self, p: &mut AdmmParts<'_, T>, nw: usize, j: usize) -> usize {
-        let at = |g: &[T], i: usize, k: usize| g.get(i * nw + k).copied().unwrap_or(T::ZERO);
-        // c = L^-T l_j into lambda[..j]
-        for k in (0..j).rev() {
-            let mut c = at(p.gram, j, k);
-            for m in k + 1..j {
-                c -= at(p.gram, m, k) * p.lambda.get(m).copied().unwrap_or(T::ZERO);
-            }
-            if let Some(o) = p.lambda.get_mut(k) {
-                *o = c;
-            }
-        }
-        let mut best: Option<(usize, T)> = None;
-        for (k, (c, o)) in p.lambda.iter().zip(p.dual.iter()).take(j).enumerate() {
-            if *c > T::FEASIBILITY_TOL {
-                let t = *o / *c;
-                if best.is_none_or(|(_, b)| t < b) {
-                    best = Some((k, t));
-                }
-            }
-        }
-        let Some((release, t)) = best else {
-            return j;
-        };
-        for (o, c) in p.dual.iter_mut().zip(p.lambda.iter()).take(j) {
-            *o = (*o - t * *c).max_of(T::ZERO);
-        }
-        if let Some(o) = p.dual.get_mut(j) {
-            *o += t;
-        }
-        release
-    }
-
     /// `mu~` of row `r` (zero for rows that are not soft state rows).
     fn mu(&self, r: usize, d: &MpcDims) -> T {
         let (j, i) = (r / d.rpb, r % d.rpb);
@@ -292,7 +250,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             Ok(()) => {}
             // a row the others imply (the apex of RoboFly's |dA| + |Vo|
             // diamond holds four rows on three inputs): exchange it
-            Err(Pivot::Dependent(j)) => return Attempt::Drop(self.exchange(p, nw, j)),
+            Err(Pivot::Dependent(j)) => return Attempt::Drop(exchange(p, nw, j)),
             Err(Pivot::NonFinite) => return Attempt::Fail,
         }
         solve_ldl(p.gram, nw, p.lambda);
@@ -372,6 +330,48 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             None => Attempt::Solved,
         }
     }
+}
+
+/// Which row to release when row `j` of the set depends on the rows
+/// before it (`p.gram` holds their factors and row `j` of `L`): `b_j =
+/// sum c_k b_k` with `c = L^-T l_j`, so the multipliers can move along
+/// `e_j - c` without changing `B' lambda`. Row `j` is the one appended
+/// last (or, in the first attempt, the ADMM's), whose multiplier
+/// grows; the others move until the first with `c_k > 0` reaches zero,
+/// and that row is released (row `j` when none has: nothing then
+/// bounds the step). This is the rule of the dual active-set methods
+/// for a dependent row (Goldfarb and Idnani 1983; DAQP).
+fn exchange<T: Scalar>(p: &mut AdmmParts<'_, T>, nw: usize, j: usize) -> usize {
+    let at = |g: &[T], i: usize, k: usize| g.get(i * nw + k).copied().unwrap_or(T::ZERO);
+    // c = L^-T l_j into lambda[..j]
+    for k in (0..j).rev() {
+        let mut c = at(p.gram, j, k);
+        for m in k + 1..j {
+            c -= at(p.gram, m, k) * p.lambda.get(m).copied().unwrap_or(T::ZERO);
+        }
+        if let Some(o) = p.lambda.get_mut(k) {
+            *o = c;
+        }
+    }
+    let mut best: Option<(usize, T)> = None;
+    for (k, (c, o)) in p.lambda.iter().zip(p.dual.iter()).take(j).enumerate() {
+        if *c > T::FEASIBILITY_TOL {
+            let t = *o / *c;
+            if best.is_none_or(|(_, b)| t < b) {
+                best = Some((k, t));
+            }
+        }
+    }
+    let Some((release, t)) = best else {
+        return j;
+    };
+    for (o, c) in p.dual.iter_mut().zip(p.lambda.iter()).take(j) {
+        *o = (*o - t * *c).max_of(T::ZERO);
+    }
+    if let Some(o) = p.dual.get_mut(j) {
+        *o += t;
+    }
+    release
 }
 
 /// The outcome of one polish.
