@@ -58,7 +58,7 @@ pub use constraints::InputConstraints;
 pub use coupled::{CoupledBox, Piece};
 pub use law::lqr_law;
 pub use mpc::{
-    AdmmMemory, AdmmParts, AdmmSettings, AdmmWorkspace, Mpc, MpcDims, MpcSolve, Observer,
+    AdmmMemory, AdmmParts, AdmmSettings, AdmmWorkspace, Mpc, MpcDims, MpcSolve, Observer, ProjectFn,
 };
 pub use projection::{Projection, ProjectionOutcome};
 pub use scalar::Scalar;

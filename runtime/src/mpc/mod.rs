@@ -76,7 +76,10 @@
 
 mod kernels;
 mod polish;
+mod project;
 mod rows;
+
+pub use project::ProjectFn;
 
 use crate::constraints::InputConstraints;
 use crate::projection::ProjectionOutcome;
@@ -461,7 +464,20 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         mem: &mut W,
         u: &mut [T; NU],
     ) -> MpcSolve {
-        self.solve_observed(x, x_ref, mem, u, None)
+        self.solve_inner(x, x_ref, mem, u, None, InputConstraints::project)
+    }
+
+    /// [`Mpc::solve`] with the final projection done by `project` (see
+    /// [`ProjectFn`]).
+    pub fn solve_with<W: AdmmMemory<T> + ?Sized>(
+        &self,
+        x: &[T],
+        x_ref: &[T],
+        mem: &mut W,
+        u: &mut [T; NU],
+        project: ProjectFn<T, NU, NC>,
+    ) -> MpcSolve {
+        self.solve_inner(x, x_ref, mem, u, None, project)
     }
 
     fn invalid(&self, u: &mut [T; NU]) -> MpcSolve {
@@ -486,7 +502,20 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         x_ref: &[T],
         mem: &mut W,
         u: &mut [T; NU],
+        observe: Option<Observer<'_, T, NU>>,
+    ) -> MpcSolve {
+        self.solve_inner(x, x_ref, mem, u, observe, InputConstraints::project)
+    }
+
+    /// [`Mpc::solve_observed`] with the final projection done by `project`.
+    fn solve_inner<W: AdmmMemory<T> + ?Sized>(
+        &self,
+        x: &[T],
+        x_ref: &[T],
+        mem: &mut W,
+        u: &mut [T; NU],
         mut observe: Option<Observer<'_, T, NU>>,
+        project: ProjectFn<T, NU, NC>,
     ) -> MpcSolve {
         let mut p = mem.parts();
         let Some(d) = self.dims() else {
@@ -612,11 +641,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         if !all_finite(&candidate) {
             return fallback(u, p.warm, Status::NON_FINITE_STATE, s.iterations);
         }
-        match self
-            .constraints
-            .project(&candidate, &self.u_trim, u)
-            .outcome
-        {
+        match project(&self.constraints, &candidate, &self.u_trim, u).outcome {
             ProjectionOutcome::Inside => {}
             ProjectionOutcome::Projected => status |= Status::LIMITED,
             ProjectionOutcome::IterationLimit => status |= Status::LIMITED | Status::INEXACT,
@@ -641,6 +666,19 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         x_ref: &[T],
         mem: &mut W,
         u: &mut [T; NU],
+    ) -> Status {
+        self.apply_with(x, x_ref, mem, u, InputConstraints::project)
+    }
+
+    /// [`Mpc::apply`] with the projection done by `project` (see
+    /// [`ProjectFn`]).
+    pub fn apply_with<W: AdmmMemory<T> + ?Sized>(
+        &self,
+        x: &[T],
+        x_ref: &[T],
+        mem: &mut W,
+        u: &mut [T; NU],
+        project: ProjectFn<T, NU, NC>,
     ) -> Status {
         let p = mem.parts();
         let Some(d) = self.dims() else {
@@ -672,11 +710,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             *p.warm = false;
             return Status::NON_FINITE_STATE | Status::FALLBACK;
         }
-        match self
-            .constraints
-            .project(&candidate, &self.u_trim, u)
-            .outcome
-        {
+        match project(&self.constraints, &candidate, &self.u_trim, u).outcome {
             ProjectionOutcome::Inside => Status::EMPTY,
             ProjectionOutcome::Projected => Status::LIMITED,
             ProjectionOutcome::IterationLimit => Status::LIMITED | Status::INEXACT,

@@ -21,8 +21,17 @@
 //! states near degenerate active sets is where it matters.
 //!
 //! Cost, when it runs: `|W|` rows of `A~` (`ny (j + 1) NU` each), `|W| NV
-//! NU` for `B`, `|W|^2 NV / 2` for `B B'`, `|W|^3 / 6` for the factor, and
-//! one row product of `A~` for the checks.
+//! NU` for `B`, `|W|^2 NV / 2` for `B B'` and `|W|^3 / 6` for the factor
+//! at the first attempt; then per step a row appended costs `|W| NV` for
+//! its column of `B B'` and `|W|^2` for its row of the factor (both kept
+//! from step to step, the factor from the first row that changed), and
+//! every attempt one row product of `A~` for the checks.
+//!
+//! The sets are BVLS's (Stark and Parker 1995) on the dual of the exact
+//! penalty: a soft row's multiplier is bounded by `mu~`, and the one that
+//! reaches it first moves to `V` (`Attempt::ToV`); a row of `V` back
+//! inside its bound returns to `W` with its multiplier at `mu~`
+//! (`Attempt::FromV`).
 
 use super::kernels::{axpy, causal, causal_transposed, dot};
 use super::{AdmmParts, Mpc, MpcDims};
@@ -129,7 +138,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         // rows are held as u16 indices: beyond, the polish does not run
         if self.hessian_factor.len() != self.horizon * NU * NU
             || d.ny > MAX_SIGNALS
-            || d.nr > usize::from(u16::MAX)
+            || d.nr >= usize::from(LEFT_V)
         {
             return false;
         }
@@ -146,7 +155,10 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             if let Some(w) = p.zt.get_mut(r) {
                 *w = if beyond { self.mu(r, d) } else { T::ZERO };
             }
-            if !beyond && zr >= ur {
+            // more rows on their bound than variables (a degenerate guess,
+            // or an iterate between two active sets): the first `NV`; the
+            // steps exchange the others in (`swap_in`)
+            if !beyond && zr >= ur && nw < nv {
                 let Some(slot) = p.active.get_mut(nw) else {
                     return false;
                 };
@@ -154,9 +166,11 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                 if !self.basis_row(r, nw, p, d) {
                     return false;
                 }
+                gram_row(p, nv, nw);
                 // the ADMM's multiplier, the dual step's first point
+                // (a soft row's within [0, mu~])
                 if let (Some(o), Some(y)) = (p.dual.get_mut(nw), p.y.get(r)) {
-                    *o = y.max_of(T::ZERO);
+                    *o = self.dual_clamp(r, *y, d);
                 }
                 nw += 1;
             }
@@ -166,8 +180,14 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         p.xt.fill(T::ZERO);
         causal_transposed(self.signal_gain, p.signals, d.ny, NU, p.xt);
         self.factor_transposed(p.xt, p.rhs);
+        // the changes to V made by the steps (see `in_v`): the top `nflip`
+        // entries of `p.active`, below which W grows
+        let mut nflip = 0usize;
+        // rows of the set whose factors in `p.gram` are current: a row
+        // appended keeps the others' (see `ldl`)
+        let mut factored = 0usize;
         for _ in 0..=REFINE {
-            match self.attempt(p, d, nw) {
+            match self.attempt(p, d, nw, nflip, &mut factored) {
                 Attempt::Solved => {
                     return true;
                 }
@@ -175,26 +195,123 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                     // appended, so that a dependency it creates is
                     // found at it (see `exchange`); held rows are never
                     // added again (`attempt` sets them to their bound)
-                    let (Some(o), Some(l)) = (p.active.get_mut(nw), p.dual.get_mut(nw)) else {
+                    if nw == nv && nflip == 0 {
+                        // no room: the set's rows span every direction,
+                        // so row r depends on them; exchange one for it
+                        match self.swap_in(p, d, r) {
+                            Some((k, t)) => {
+                                drop_entry(p, nv, nw, k);
+                                factored = factored.min(k);
+                                if !self.append(p, d, nw - 1, r, t) {
+                                    return false;
+                                }
+                            }
+                            None => return false,
+                        }
+                    } else if nw + nflip >= nv || !self.append(p, d, nw, r, T::ZERO) {
                         return false;
-                    };
-                    *o = r as u16;
-                    *l = T::ZERO;
-                    if !self.basis_row(r, nw, p, d) {
-                        return false;
+                    } else {
+                        nw += 1;
                     }
-                    nw += 1;
                 }
                 Attempt::Drop(k) => {
-                    for i in k..nw.saturating_sub(1) {
-                        move_entry(p, nv, i + 1, i);
-                    }
+                    drop_entry(p, nv, nw, k);
+                    factored = factored.min(k);
                     nw -= 1;
+                }
+                Attempt::ToV(k) => {
+                    // its multiplier reached mu~: the row joins V, so g
+                    // gains mu~ a_r and s = L' g gains mu~ b_k
+                    let r = usize::from(p.active.get(k).copied().unwrap_or(0));
+                    if let Some(bk) = row_of_matrix(p.basis, nv, k) {
+                        axpy(bk, self.mu(r, d), p.rhs);
+                    }
+                    drop_entry(p, nv, nw, k);
+                    factored = factored.min(k);
+                    nw -= 1;
+                    // back into V: the mark that it left goes, or the mark
+                    // that it joined comes
+                    let left = r as u16 | LEFT_V;
+                    if !unmark(p.active, &mut nflip, left)
+                        && !mark(p.active, &mut nflip, nw, r as u16)
+                    {
+                        return false;
+                    }
+                }
+                Attempt::FromV(r) => {
+                    // a row of V inside its bound: held at it, its
+                    // multiplier from mu~ down (BVLS's release from the
+                    // upper bound); g loses mu~ a_r
+                    if nw + nflip + 1 >= nv {
+                        return false;
+                    }
+                    if !unmark(p.active, &mut nflip, r as u16)
+                        && !mark(p.active, &mut nflip, nw + 1, r as u16 | LEFT_V)
+                    {
+                        return false;
+                    }
+                    let mu = self.mu(r, d);
+                    if !self.append(p, d, nw, r, mu) {
+                        return false;
+                    }
+                    if let Some(bk) = row_of_matrix(p.basis, nv, nw) {
+                        axpy(bk, -mu, p.rhs);
+                    }
+                    nw += 1;
                 }
                 Attempt::Fail => return false,
             }
         }
         false
+    }
+
+    /// Appends row `r` to the set as entry `k` with multiplier `dual`: its
+    /// row of `B` and its column of `G`.
+    fn append(&self, p: &mut AdmmParts<'_, T>, d: &MpcDims, k: usize, r: usize, dual: T) -> bool {
+        let (Some(o), Some(l)) = (p.active.get_mut(k), p.dual.get_mut(k)) else {
+            return false;
+        };
+        *o = r as u16;
+        *l = dual;
+        if !self.basis_row(r, k, p, d) {
+            return false;
+        }
+        gram_row(p, d.nv, k);
+        true
+    }
+
+    /// Whether row `r` is in `V` (soft, and beyond its bound in the ADMM's
+    /// `z` unless marked as left, or marked as joined; see [`LEFT_V`]).
+    fn in_v(&self, p: &AdmmParts<'_, T>, d: &MpcDims, nflip: usize, r: usize) -> bool {
+        if self.penalty.is_empty() || r % d.rpb >= d.rs {
+            return false;
+        }
+        let beyond = matches!((p.z.get(r), p.upper.get(r)), (Some(z), Some(u)) if *z > *u);
+        let marks = p.active.iter().rev().take(nflip);
+        if beyond {
+            !marks.clone().any(|a| *a == r as u16 | LEFT_V)
+        } else {
+            marks.clone().any(|a| *a == r as u16)
+        }
+    }
+
+    /// With the set full (`NV` rows, their `G` factored by the last
+    /// attempt), row `r` to add: `b_r = B' c` with `G c = B b_r`, and the
+    /// exchange rule of [`exchange`] for it. Returns the entry to release
+    /// and row `r`'s multiplier (the duals of the others moved), or `None`
+    /// when no entry bounds the step.
+    fn swap_in(&self, p: &mut AdmmParts<'_, T>, d: &MpcDims, r: usize) -> Option<(usize, T)> {
+        let nv = d.nv;
+        self.row_of(r, p.xt, d);
+        let br = p.zt.get_mut(..nv)?;
+        self.factor_transposed(p.xt, br);
+        for k in 0..nv {
+            let v = dot(row_of_matrix(p.basis, nv, k)?, p.zt.get(..nv)?);
+            *p.lambda.get_mut(k)? = v;
+        }
+        solve_ldl(p.gram, nv, nv, p.lambda);
+        let (k, t) = release_along(p, nv)?;
+        Some((k, t))
     }
 
     /// `mu~` of row `r` (zero for rows that are not soft state rows).
@@ -205,6 +322,19 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         } else {
             T::ZERO
         }
+    }
+
+    /// `v` clamped to row `r`'s multiplier bounds: `[0, mu~]` on soft
+    /// state rows, `[0, inf)` on the others.
+    fn dual_clamp(&self, r: usize, v: T, d: &MpcDims) -> T {
+        let v = v.max_of(T::ZERO);
+        if !self.penalty.is_empty() && r % d.rpb < d.rs {
+            let mu = self.mu(r, d);
+            if v > mu {
+                return mu;
+            }
+        }
+        v
     }
 
     /// `b_k = L' a_r` into row `k` of `p.basis` (`p.xt` is scratch).
@@ -222,12 +352,20 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
     /// (`p.basis` holds their rows of `B`, `p.rhs` holds `s = L' g`): the
     /// multipliers from `(B B') lambda = -(u_W + B s)`, then `x = -L (s +
     /// B' lambda)`.
-    fn attempt(&self, p: &mut AdmmParts<'_, T>, d: &MpcDims, nw: usize) -> Attempt {
+    fn attempt(
+        &self,
+        p: &mut AdmmParts<'_, T>,
+        d: &MpcDims,
+        nw: usize,
+        nflip: usize,
+        factored: &mut usize,
+    ) -> Attempt {
         let tol = T::FEASIBILITY_TOL;
         let soft = !self.penalty.is_empty();
         let nv = d.nv;
-        // the right-hand side -(u_k + b_k' s) and G = B B' (lower,
-        // row-major nw x nw in gram), then its factors
+        // the right-hand side -(u_k + b_k' s) and the diagonal of G = B B'
+        // (its strict upper triangle is kept from step to step, see
+        // `gram_row`), then its factors
         for k in 0..nw {
             let r = usize::from(p.active.get(k).copied().unwrap_or(0));
             let Some(bk) = row_of_matrix(p.basis, nv, k) else {
@@ -237,23 +375,26 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             if let Some(l) = p.lambda.get_mut(k) {
                 *l = -(u + dot(bk, p.rhs));
             }
-            for l in 0..=k {
-                let Some(bl) = row_of_matrix(p.basis, nv, l) else {
-                    return Attempt::Fail;
-                };
-                if let Some(g) = p.gram.get_mut(k * nw + l) {
-                    *g = dot(bk, bl);
+            if k >= *factored {
+                if let Some(g) = p.gram.get_mut(k * nv + k) {
+                    *g = dot(bk, bk);
                 }
             }
         }
-        match ldl(p.gram, nw) {
-            Ok(()) => {}
+        let from = *factored;
+        // (rows from `from` on: the rest are factored already)
+        *factored = 0;
+        match ldl(p.gram, nw, nv, from) {
+            Ok(()) => *factored = nw,
             // a row the others imply (the apex of RoboFly's |dA| + |Vo|
             // diamond holds four rows on three inputs): exchange it
-            Err(Pivot::Dependent(j)) => return Attempt::Drop(exchange(p, nw, j)),
+            Err(Pivot::Dependent(j)) => {
+                *factored = j;
+                return Attempt::Drop(exchange(p, nv, j));
+            }
             Err(Pivot::NonFinite) => return Attempt::Fail,
         }
-        solve_ldl(p.gram, nw, p.lambda);
+        solve_ldl(p.gram, nw, nv, p.lambda);
         // x = -L (s + B' lambda)
         let (bt, _) = p.zt.split_at_mut(nv.min(p.zt.len()));
         bt.copy_from_slice(p.rhs.get(..bt.len()).unwrap_or(&[]));
@@ -276,33 +417,44 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
         // the dual step: from the last dual-feasible multipliers toward
         // these, up to the first that reaches zero (Lawson and Hanson's
         // NNLS on the dual), which is released
-        let mut step: Option<(usize, T)> = None;
+        // (a soft row's multiplier is bounded by mu~ too: the first to
+        // reach it moves to V, as in BVLS, Stark and Parker 1995)
+        let mut step: Option<(usize, T, bool)> = None;
         for k in 0..nw {
             let r = usize::from(p.active.get(k).copied().unwrap_or(0));
             let l = p.lambda.get(k).copied().unwrap_or(T::ZERO);
             if !l.is_finite() {
                 return Attempt::Fail;
             }
+            let o = p.dual.get(k).copied().unwrap_or(T::ZERO);
             if l < -tol * lmax {
-                let o = p.dual.get(k).copied().unwrap_or(T::ZERO);
                 let a = o / (o - l);
-                if step.is_none_or(|(_, b)| a < b) {
-                    step = Some((k, a));
+                if step.is_none_or(|(_, b, _)| a < b) {
+                    step = Some((k, a, false));
                 }
             }
-            if soft && r % d.rpb < d.rs && l > self.mu(r, d) * (T::ONE + tol) {
-                return Attempt::Fail;
+            if soft && r % d.rpb < d.rs {
+                let mu = self.mu(r, d);
+                if l > mu * (T::ONE + tol) {
+                    let a = (mu - o).max_of(T::ZERO) / (l - o);
+                    if step.is_none_or(|(_, b, _)| a < b) {
+                        step = Some((k, a, true));
+                    }
+                }
             }
         }
-        for (o, l) in p.dual.iter_mut().zip(p.lambda.iter()).take(nw) {
+        for (k, (o, l)) in p.dual.iter_mut().zip(p.lambda.iter()).take(nw).enumerate() {
             let next = match step {
-                Some((_, a)) => *o + a * (*l - *o),
+                Some((_, a, _)) => *o + a * (*l - *o),
                 None => *l,
             };
-            *o = next.max_of(T::ZERO);
+            let r = usize::from(p.active.get(k).copied().unwrap_or(0));
+            *o = self.dual_clamp(r, next, d);
         }
-        if let Some((k, _)) = step {
-            return Attempt::Drop(k);
+        match step {
+            Some((k, _, false)) => return Attempt::Drop(k),
+            Some((k, _, true)) => return Attempt::ToV(k),
+            None => {}
         }
         causal(self.signal_gain, p.xt, d.ny, NU, p.signals);
         self.rows(p.signals, p.zt, d);
@@ -313,27 +465,37 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                 *v = *u;
             }
         }
-        let mut worst: Option<(usize, T)> = None;
+        // the worst row beyond its bound outside V (to add to W) or
+        // inside it in V (to move from V to W)
+        let mut worst: Option<(usize, T, bool)> = None;
         for (r, (v, u)) in p.zt.iter().zip(p.upper.iter()).enumerate() {
-            let slack = tol * (T::ONE + u.abs() + v.abs());
-            let beyond = soft && r % d.rpb < d.rs && p.z.get(r).is_some_and(|z| *z > *u);
-            if !v.is_finite() || (beyond && *v < *u - slack) {
+            if !v.is_finite() {
                 return Attempt::Fail;
             }
+            let slack = tol * (T::ONE + u.abs() + v.abs());
+            let in_v = soft && self.in_v(p, d, nflip, r);
             let excess = (*v - *u) / (T::ONE + u.abs());
-            if !beyond && *v > *u + slack && worst.is_none_or(|(_, w)| excess > w) {
-                worst = Some((r, excess));
+            let off = if in_v { -excess } else { excess };
+            let out = if in_v {
+                *v < *u - slack
+            } else {
+                *v > *u + slack
+            };
+            if out && worst.is_none_or(|(_, w, _)| off > w) {
+                worst = Some((r, off, in_v));
             }
         }
         match worst {
-            Some((r, _)) => Attempt::Add(r),
+            Some((r, _, false)) => Attempt::Add(r),
+            Some((r, _, true)) => Attempt::FromV(r),
             None => Attempt::Solved,
         }
     }
 }
 
 /// Which row to release when row `j` of the set depends on the rows
-/// before it (`p.gram` holds their factors and row `j` of `L`): `b_j =
+/// before it (`p.gram` holds their factors and row `j` of `L`, row stride
+/// `stride`): `b_j =
 /// sum c_k b_k` with `c = L^-T l_j`, so the multipliers can move along
 /// `e_j - c` without changing `B' lambda`. Row `j` is the one appended
 /// last (or, in the first attempt, the ADMM's), whose multiplier
@@ -341,8 +503,8 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
 /// and that row is released (row `j` when none has: nothing then
 /// bounds the step). This is the rule of the dual active-set methods
 /// for a dependent row (Goldfarb and Idnani 1983; DAQP).
-fn exchange<T: Scalar>(p: &mut AdmmParts<'_, T>, nw: usize, j: usize) -> usize {
-    let at = |g: &[T], i: usize, k: usize| g.get(i * nw + k).copied().unwrap_or(T::ZERO);
+fn exchange<T: Scalar>(p: &mut AdmmParts<'_, T>, stride: usize, j: usize) -> usize {
+    let at = |g: &[T], i: usize, k: usize| g.get(i * stride + k).copied().unwrap_or(T::ZERO);
     // c = L^-T l_j into lambda[..j]
     for k in (0..j).rev() {
         let mut c = at(p.gram, j, k);
@@ -353,6 +515,21 @@ fn exchange<T: Scalar>(p: &mut AdmmParts<'_, T>, nw: usize, j: usize) -> usize {
             *o = c;
         }
     }
+    let Some((release, t)) = release_along(p, j) else {
+        return j;
+    };
+    if let Some(o) = p.dual.get_mut(j) {
+        *o += t;
+    }
+    release
+}
+
+/// The step of [`exchange`] for a row that depends on the first `j`
+/// entries of the set with coefficients `c` (in `p.lambda[..j]`): their
+/// multipliers move by `-t c` until the first with `c_k > 0` reaches zero;
+/// returns that entry and `t` (the dependent row's multiplier grows by
+/// it), or `None` when no `c_k` is positive.
+fn release_along<T: Scalar>(p: &mut AdmmParts<'_, T>, j: usize) -> Option<(usize, T)> {
     let mut best: Option<(usize, T)> = None;
     for (k, (c, o)) in p.lambda.iter().zip(p.dual.iter()).take(j).enumerate() {
         if *c > T::FEASIBILITY_TOL {
@@ -362,16 +539,11 @@ fn exchange<T: Scalar>(p: &mut AdmmParts<'_, T>, nw: usize, j: usize) -> usize {
             }
         }
     }
-    let Some((release, t)) = best else {
-        return j;
-    };
+    let (release, t) = best?;
     for (o, c) in p.dual.iter_mut().zip(p.lambda.iter()).take(j) {
         *o = (*o - t * *c).max_of(T::ZERO);
     }
-    if let Some(o) = p.dual.get_mut(j) {
-        *o += t;
-    }
-    release
+    Some((release, t))
 }
 
 /// The outcome of one polish.
@@ -382,14 +554,94 @@ enum Attempt {
     Add(usize),
     /// Entry `k` of the set has a negative multiplier: release it.
     Drop(usize),
+    /// Entry `k` of the set is a soft row whose multiplier reached its
+    /// penalty `mu~`: move it to `V`.
+    ToV(usize),
+    /// Row `r` of `V` is inside its bound: hold it, its multiplier from
+    /// `mu~`.
+    FromV(usize),
     /// No solution from here (singular, non-finite, a soft row's
     /// multiplier above its penalty).
     Fail,
 }
 
+/// The flag of a mark in the top entries of `active` for a row that left
+/// `V` (beyond its bound in the ADMM's `z`, so in `V` at the start, then
+/// held in `W`); a mark without it is a row that joined `V`. Rows are held
+/// below it (the polish does not run with `2^15` rows or more).
+const LEFT_V: u16 = 1 << 15;
+
+/// Adds `mark` to the `nflip` top entries of `active`, which must stay
+/// above the `nw` entries of the set; `false` when there is no room.
+fn mark(active: &mut [u16], nflip: &mut usize, nw: usize, mark: u16) -> bool {
+    let n = active.len();
+    if nw + *nflip >= n {
+        return false;
+    }
+    *nflip += 1;
+    match active.get_mut(n - *nflip) {
+        Some(slot) => {
+            *slot = mark;
+            true
+        }
+        None => false,
+    }
+}
+
+/// Removes `mark` from the `nflip` top entries of `active` (the lowest one
+/// takes its place); `false` when it is not there.
+fn unmark(active: &mut [u16], nflip: &mut usize, mark: u16) -> bool {
+    let n = active.len();
+    let Some(i) = (n - *nflip..n).find(|&i| active.get(i) == Some(&mark)) else {
+        return false;
+    };
+    let last = active.get(n - *nflip).copied().unwrap_or(0);
+    if let Some(slot) = active.get_mut(i) {
+        *slot = last;
+    }
+    *nflip -= 1;
+    true
+}
+
 /// Row `k` of the row-major `nv`-column `m`.
 fn row_of_matrix<T>(m: &[T], nv: usize, k: usize) -> Option<&[T]> {
     m.get(k * nv..(k + 1) * nv)
+}
+
+/// Column `k` of `G = B B'` above the diagonal, `G_lk = b_l' b_k` for `l <
+/// k`, into the strict upper triangle of `p.gram` (row stride `nv`): a row
+/// appended to the set costs `k` inner products, not the `k^2 / 2` of the
+/// whole matrix again.
+fn gram_row<T: Scalar>(p: &mut AdmmParts<'_, T>, nv: usize, k: usize) {
+    let Some(bk) = row_of_matrix(p.basis, nv, k) else {
+        return;
+    };
+    for l in 0..k {
+        if let (Some(bl), Some(g)) = (row_of_matrix(p.basis, nv, l), p.gram.get_mut(l * nv + k)) {
+            *g = dot(bl, bk);
+        }
+    }
+}
+
+/// Removes entry `k` of the `nw` in the set: its row, its multiplier, its
+/// row of `B` and its row and column of `G`'s upper triangle.
+fn drop_entry<T: Scalar>(p: &mut AdmmParts<'_, T>, nv: usize, nw: usize, k: usize) {
+    for i in k..nw.saturating_sub(1) {
+        move_entry(p, nv, i + 1, i);
+    }
+    // (i, j) of the new upper triangle from (i + [i >= k], j + [j >= k]):
+    // in row-major order every source lies at or after its target and
+    // after every earlier target, so nothing is read after it is written
+    for i in 0..nw.saturating_sub(1) {
+        for j in i + 1..nw.saturating_sub(1) {
+            let (si, sj) = (i + usize::from(i >= k), j + usize::from(j >= k));
+            if let Some(v) = p.gram.get(si * nv + sj).copied() {
+                if let Some(o) = p.gram.get_mut(i * nv + j) {
+                    *o = v;
+                }
+            }
+        }
+    }
 }
 
 /// Moves entry `from` of the set (its row, its multiplier and its row of
@@ -412,17 +664,16 @@ fn move_row<E: Copy>(m: &mut [E], width: usize, from: usize, to: usize) {
 }
 
 /// Refinement steps of the polish's active set. Measured on the shipped
-/// envelope with the dual steps: with 10, the tuner chose 21 iterations
-/// and 1 of the 1,000 fresh states of `codegen/tests/mpc.rs` needed 12
-/// steps (it was 2 V off); with 16 it chose 24 (at `rho = 1`); with 24 it
-/// chooses 18 (at `rho = 2.15`), and 32 or 64 do not go lower. More steps
-/// let fewer iterations do: the polish finishes what the ADMM starts. In
-/// QEMU (2026-12-24) the worst cold solve with a limit active went from
-/// 555,030 instructions (16) to 492,120 (24), the unconstrained one from
-/// 303,768 to 240,798. A step costs about 30,000 instructions on a
-/// Cortex-M4F with many rows held, so the worst case is `REFINE + 1` of
-/// them.
-pub(super) const REFINE: usize = 24;
+/// envelope with the dual steps (before the bounded duals): with 10, the
+/// tuner chose 21 iterations and 1 of the 1,000 fresh states of
+/// `codegen/tests/mpc.rs` needed 12 steps (it was 2 V off); with 16 it
+/// chose 24 (at `rho = 1`); with 24, 18 (at `rho = 2.15`). With the
+/// bounded duals (2026-12-25) it chooses 3 at `rho = 2.15`. More steps let
+/// fewer iterations do: the polish finishes what the ADMM starts. A step
+/// costs up to about 30,000 instructions on a Cortex-M4F with many rows
+/// held, so the worst case is `REFINE + 1` of them (BENCHMARKS.md, the
+/// QEMU table).
+pub(super) const REFINE: usize = 20;
 
 /// Why [`ldl`] stopped.
 enum Pivot {
@@ -433,43 +684,50 @@ enum Pivot {
     NonFinite,
 }
 
-/// In-place `L D L'` factorization of the lower triangle of the row-major
-/// `n x n` `g` (unit `L` below the diagonal, `D` on it; no square root, so
-/// nothing beyond `core`).
-fn ldl<T: Scalar>(g: &mut [T], n: usize) -> Result<(), Pivot> {
-    let at = |g: &[T], i: usize, j: usize| g.get(i * n + j).copied().unwrap_or(T::ZERO);
-    for j in 0..n {
-        let scale = at(g, j, j).abs();
-        let mut d = at(g, j, j);
-        for k in 0..j {
-            let l = at(g, j, k);
+/// `L D L'` factorization of the symmetric `n x n` `G` held in `g` (row
+/// stride `stride`): `G_ij` (`i < j`) in the strict upper triangle, which
+/// it leaves alone, `G_ii` on the diagonal, replaced by `D`; unit `L` goes
+/// into the strict lower triangle. Row by row from row `from` (the rows
+/// before it factored already: a row appended to the set costs `O(n^2)`,
+/// not a factorization); every entry is the same expression as in a
+/// column-by-column factorization, so the results do not depend on
+/// `from`. No square root, so nothing beyond `core`.
+fn ldl<T: Scalar>(g: &mut [T], n: usize, stride: usize, from: usize) -> Result<(), Pivot> {
+    let at = |g: &[T], i: usize, j: usize| g.get(i * stride + j).copied().unwrap_or(T::ZERO);
+    for i in from..n {
+        for j in 0..i {
+            // G_ij from the upper triangle
+            let mut s = at(g, j, i);
+            for k in 0..j {
+                s -= at(g, i, k) * at(g, j, k) * at(g, k, k);
+            }
+            let l = s / at(g, j, j);
+            if let Some(v) = g.get_mut(i * stride + j) {
+                *v = l;
+            }
+        }
+        let scale = at(g, i, i).abs();
+        let mut d = at(g, i, i);
+        for k in 0..i {
+            let l = at(g, i, k);
             d -= l * l * at(g, k, k);
         }
         if !d.is_finite() {
             return Err(Pivot::NonFinite);
         }
         if d <= T::EPSILON * T::from_f32(64.0) * scale {
-            return Err(Pivot::Dependent(j));
+            return Err(Pivot::Dependent(i));
         }
-        if let Some(v) = g.get_mut(j * n + j) {
+        if let Some(v) = g.get_mut(i * stride + i) {
             *v = d;
-        }
-        for i in j + 1..n {
-            let mut s = at(g, i, j);
-            for k in 0..j {
-                s -= at(g, i, k) * at(g, j, k) * at(g, k, k);
-            }
-            if let Some(v) = g.get_mut(i * n + j) {
-                *v = s / d;
-            }
         }
     }
     Ok(())
 }
 
 /// Solves `L D L' x = b` in place (`L`, `D` from [`ldl`]).
-fn solve_ldl<T: Scalar>(f: &[T], n: usize, b: &mut [T]) {
-    let at = |i: usize, j: usize| f.get(i * n + j).copied().unwrap_or(T::ZERO);
+fn solve_ldl<T: Scalar>(f: &[T], n: usize, stride: usize, b: &mut [T]) {
+    let at = |i: usize, j: usize| f.get(i * stride + j).copied().unwrap_or(T::ZERO);
     for i in 0..n {
         let mut s = b.get(i).copied().unwrap_or(T::ZERO);
         for k in 0..i {

@@ -27,13 +27,13 @@
 //! Clarabel's are tracked after every iteration; the iteration count is the
 //! smallest from which both worst cases stay within the tolerances divided
 //! by [`MARGIN`]. The `rho` with the fewest iterations wins (then the
-//! smaller worst error, then the smaller `rho`). To keep generation fast,
-//! every `rho` is first run on a subset of [`SCREEN`] samples, and the
-//! best are run on all of them, [`FINALISTS`] at a time in the screening's
-//! order: the first window whose best settles on all samples and passes
-//! the verification on an independent set [`VERIFY`] times as large wins
-//! (a `rho` that fails either step gives way to the next; a screen of a
-//! few samples cannot see a rare state that needs many iterations).
+//! smaller worst error, then the smaller `rho`), counted after the
+//! verification on an independent set [`VERIFY`] times as large. To keep
+//! generation fast, every `rho` is first run on a subset of [`SCREEN`]
+//! samples; then, in the screening's order, on all of them and verified,
+//! until the next one's screen count reaches the best verified count (a
+//! subset settles no later than the whole set, so no later `rho` can need
+//! fewer: the choice is the grid's minimum).
 
 use super::admm::{runner, tables, AdmmRunner, AdmmTables, Splitting};
 use super::host::{HostSolver, HostStatus};
@@ -66,9 +66,6 @@ pub const VERIFY: usize = 4;
 
 /// Samples every `rho` is screened on.
 pub const SCREEN: usize = 40;
-
-/// `rho` values run on all samples after the screening.
-pub const FINALISTS: usize = 3;
 
 /// What the tuning chose and what it achieved.
 #[derive(Debug, Clone, PartialEq)]
@@ -584,63 +581,68 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
             .partial_cmp(&(b.0, b.1, b.2))
             .unwrap_or(std::cmp::Ordering::Equal)
     });
-    // The finalists on all samples, FINALISTS at a time in the screening's
-    // order, until one settles there and passes the verification: a
-    // screen of a few samples misses rare states where a `rho` needs many
-    // iterations (tiny `rho` often polishes the screen right after one or
-    // two iterations and fails a few of the full set at every count).
+    // Then every `rho` on all samples in the screening's order, each that
+    // settles there below the best count so far verified on an
+    // independent set, until the next one's screen count reaches the
+    // best: a screen's count is a lower bound of the full set's (a subset
+    // settles no later), so no later `rho` can need fewer iterations, and
+    // the choice is the minimum over the grid. (A screen of a few samples
+    // misses rare states where a `rho` needs many iterations: with the
+    // polish's bounded dual steps 13 of the 19 settle after one iteration
+    // on the envelope's screen, and none does on all samples.)
     let mut verify: Option<Vec<Reference>> = None;
     let mut unsettled: Option<(f64, f64, f64)> = None;
     let mut unverified: Option<(f64, f64, f64, usize)> = None;
     let mut chosen: Option<(u32, f64, Curves)> = None;
-    'windows: for window in screened.chunks(FINALISTS) {
-        let mut settled = Vec::new();
-        for &(_, _, rho) in window {
-            let c = evaluate(rho, &refs)?;
-            match rank(&c) {
-                (u32::MAX, e) => {
-                    if unsettled.is_none_or(|b| e < b.0) {
-                        unsettled = Some((e, worst(&c, kmax).1, rho));
-                    }
-                }
-                (k, w) => settled.push((k, w, rho, c)),
-            }
+    for &(screen_k, _, rho) in &screened {
+        if chosen
+            .as_ref()
+            .is_some_and(|(best, _, _)| screen_k >= *best)
+        {
+            break;
         }
-        settled.sort_by(|a, b| {
-            (a.0, a.1, a.2)
-                .partial_cmp(&(b.0, b.1, b.2))
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        for (k, _, rho, c) in settled {
-            if cfg.iterations.is_some() {
-                chosen = Some((k, rho, c));
-                break 'windows;
+        let c = evaluate(rho, &refs)?;
+        let k = match rank(&c) {
+            (u32::MAX, e) => {
+                if unsettled.is_none_or(|b| e < b.0) {
+                    unsettled = Some((e, worst(&c, kmax).1, rho));
+                }
+                continue;
             }
-            let v = match verify.take() {
-                Some(v) => v,
-                None => {
-                    draw(
-                        inp,
-                        VERIFY * cfg.samples,
-                        tolerance,
-                        TUNING_SEED ^ 0x7665_7269_6679,
-                        true,
-                    )?
-                    .0
-                }
-            };
-            let outcome = verified(inp, &v, (rho, split), k, kmax, (tolerance, state_tolerance))?;
-            let n = v.len();
-            verify = Some(v);
-            match outcome {
-                Ok(k) => {
+            (k, _) => k,
+        };
+        if cfg.iterations.is_some() {
+            chosen = Some((k, rho, c));
+            break;
+        }
+        if chosen.as_ref().is_some_and(|(best, _, _)| k >= *best) {
+            continue;
+        }
+        let v = match verify.take() {
+            Some(v) => v,
+            None => {
+                draw(
+                    inp,
+                    VERIFY * cfg.samples,
+                    tolerance,
+                    TUNING_SEED ^ 0x7665_7269_6679,
+                    true,
+                )?
+                .0
+            }
+        };
+        let outcome = verified(inp, &v, (rho, split), k, kmax, (tolerance, state_tolerance))?;
+        let n = v.len();
+        verify = Some(v);
+        match outcome {
+            Ok(k) => {
+                if chosen.as_ref().is_none_or(|(best, _, _)| k < *best) {
                     chosen = Some((k, rho, c));
-                    break 'windows;
                 }
-                Err((e, s)) => {
-                    if unverified.is_none_or(|b| e < b.0) {
-                        unverified = Some((e, s, rho, n));
-                    }
+            }
+            Err((e, s)) => {
+                if unverified.is_none_or(|b| e < b.0) {
+                    unverified = Some((e, s, rho, n));
                 }
             }
         }
