@@ -222,9 +222,11 @@ fn fresh(d: &MpcDesign, lower: &[f64], upper: &[f64]) -> Fresh {
     f
 }
 
-/// Measured on 2026-12-24: 29 of 30 accepted (system 6 refused: it does
-/// not settle within 200 iterations at any rho), every fresh state within
-/// tolerance; about 7 minutes on 2 cores. Before the polish released a
+/// Measured on 2026-12-25: 30 of 30 accepted, every fresh state within
+/// tolerance; 624 s on 2 cores. With the polish before its bounded duals
+/// (2026-12-24) system 6 was refused (it did not settle within 200
+/// iterations at any rho), and system 15 once held more rows at their bound
+/// than it has variables and was 2.4e-3 off on 1 of 173 fresh states. Before the polish released a
 /// dependent row by the dual exchange rule, system 26 cycled and was 0.33
 /// off on 1 of 194 fresh states.
 #[test]
