@@ -594,23 +594,20 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                 }
             }
         }
-        if s.iterations > 0 && self.polish(&mut p, &d) {
+        let polished = s.iterations > 0 && self.polish(&mut p, &d);
+        if polished {
             p.x.copy_from_slice(p.xt);
         }
         if !(all_finite(p.x) && all_finite(p.z) && all_finite(p.y)) {
             return fallback(u, p.warm, Status::NON_FINITE_STATE, s.iterations);
         }
         *p.warm = true;
-        let hard_rows = self.penalty.is_empty() && d.rs > 0;
-        if hard_rows {
-            // the plan's own rows, for the infeasibility check
-            causal(self.signal_gain, p.x, d.ny, NU, p.signals);
-            self.rows(p.signals, p.zt, &d);
-        }
+        // the flags from the returned plan's rows: the polish leaves them
+        // in zt (its held rows exactly at their bound); else the ADMM's z
         let mut status = Status::EMPTY;
-        let mut infeasible = false;
-        for (r, (z, b)) in p.z.iter().zip(p.upper.iter()).enumerate() {
-            if *z >= *b {
+        let active: &[T] = if polished { p.zt } else { p.z };
+        for (r, (v, b)) in active.iter().zip(p.upper.iter()).enumerate() {
+            if *v >= *b {
                 let i = r % d.rpb;
                 if i < d.rs {
                     status |= Status::STATE_LIMITED;
@@ -618,12 +615,15 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
                     status |= Status::LIMITED;
                 }
             }
-            // hard state rows: the plan's rows
-            if hard_rows && r % d.rpb < d.rs {
-                if let Some(v) = p.zt.get(r) {
-                    if *v - *b > s.infeasibility {
-                        infeasible = true;
-                    }
+        }
+        // hard state rows: the plan's own rows, for the infeasibility check
+        let mut infeasible = false;
+        if self.penalty.is_empty() && d.rs > 0 {
+            causal(self.signal_gain, p.x, d.ny, NU, p.signals);
+            self.rows(p.signals, p.zt, &d);
+            for (r, (v, b)) in p.zt.iter().zip(p.upper.iter()).enumerate() {
+                if r % d.rpb < d.rs && *v - *b > s.infeasibility {
+                    infeasible = true;
                 }
             }
         }
