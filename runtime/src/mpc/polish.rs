@@ -310,8 +310,7 @@ impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
             *p.lambda.get_mut(k)? = v;
         }
         solve_ldl(p.gram, nv, nv, p.lambda);
-        let (k, t) = release_along(p, nv)?;
-        Some((k, t))
+        release_along(p, nv)
     }
 
     /// `mu~` of row `r` (zero for rows that are not soft state rows).
@@ -560,8 +559,8 @@ enum Attempt {
     /// Row `r` of `V` is inside its bound: hold it, its multiplier from
     /// `mu~`.
     FromV(usize),
-    /// No solution from here (singular, non-finite, a soft row's
-    /// multiplier above its penalty).
+    /// No solution from here (non-finite numbers, or no room left in the
+    /// set's buffers).
     Fail,
 }
 

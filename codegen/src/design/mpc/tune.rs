@@ -26,9 +26,10 @@
 //! first-input error and its plan's excess state-row violation over
 //! Clarabel's are tracked after every iteration; the iteration count is the
 //! smallest from which both worst cases stay within the tolerances divided
-//! by [`MARGIN`]. The `rho` with the fewest iterations wins (then the
-//! smaller worst error, then the smaller `rho`), counted after the
-//! verification on an independent set [`VERIFY`] times as large. To keep
+//! by [`MARGIN`]. The `rho` with the fewest iterations wins, counted after
+//! the verification on an independent set [`VERIFY`] times as large (on a
+//! tie, the first in the screening's order: fewer screen iterations, then
+//! the smaller screen error, then the smaller `rho`). To keep
 //! generation fast, every `rho` is first run on a subset of [`SCREEN`]
 //! samples; then, in the screening's order, on all of them and verified,
 //! until the next one's screen count reaches the best verified count (a
