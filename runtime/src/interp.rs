@@ -220,6 +220,71 @@ pub(crate) fn blend_mat<T: Scalar, const NS: usize, const N: usize, const M: usi
     ok
 }
 
+/// Interpolates a flat table of one `out.len()`-vector per grid node
+/// (node-major, the nodes numbered as in [`crate::Schedule`], last axis
+/// fastest) at the scheduling point `s`, multilinearly, with the same
+/// arithmetic as [`crate::Schedule::lookup`] (so that a law computed here
+/// from the schedule's tables is the one the schedule computes, bit for
+/// bit): exact at the nodes, clamped outside the grid, a non-finite value
+/// at its axis's centre breakpoint. Returns the axes' flags (clamped, non
+/// finite), or [`Status::INVALID_TABLE`] with `out` zeroed when an axis is
+/// empty, `NS > 4` or `table` is not `nodes * out.len()` long.
+pub fn interpolate<T: Scalar, const NS: usize>(
+    axes: &[&[T]; NS],
+    s: &[T; NS],
+    table: &[T],
+    out: &mut [T],
+) -> Status {
+    let invalid = |out: &mut [T]| {
+        out.fill(T::ZERO);
+        Status::INVALID_TABLE
+    };
+    if NS > 4 {
+        return invalid(out);
+    }
+    let Some((st, status)) = Stencil::new(axes, s) else {
+        return invalid(out);
+    };
+    let len = out.len();
+    if st.nodes().checked_mul(len) != Some(table.len()) {
+        return invalid(out);
+    }
+    if blend_flat(&st, table, out) {
+        status
+    } else {
+        invalid(out)
+    }
+}
+
+/// `out = sum_k w_k table[k]` over the stencil's nodes (vectors of
+/// `out.len()` entries, node-major). `false` when a node is out of range.
+pub(crate) fn blend_flat<T: Scalar, const NS: usize>(
+    st: &Stencil<T, NS>,
+    table: &[T],
+    out: &mut [T],
+) -> bool {
+    let len = out.len();
+    let mut ok = true;
+    st.for_each_node(|node, w, first| {
+        let src = node
+            .checked_mul(len)
+            .and_then(|a| table.get(a..a.checked_add(len)?));
+        match src {
+            Some(v) => {
+                for (o, x) in out.iter_mut().zip(v.iter()) {
+                    if first {
+                        *o = w * *x;
+                    } else {
+                        *o += w * *x;
+                    }
+                }
+            }
+            None => ok = false,
+        }
+    });
+    ok
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -56,9 +56,11 @@ mod validate;
 
 pub use constraints::InputConstraints;
 pub use coupled::{CoupledBox, Piece};
+pub use interp::interpolate;
 pub use law::lqr_law;
 pub use mpc::{
-    AdmmMemory, AdmmParts, AdmmSettings, AdmmWorkspace, Mpc, MpcDims, MpcSolve, Observer, ProjectFn,
+    AdmmMemory, AdmmParts, AdmmSettings, AdmmWorkspace, Law, Mpc, MpcDims, MpcSolve, Observer,
+    ProjectFn, ScheduledMpc, Varies,
 };
 pub use projection::{Projection, ProjectionOutcome};
 pub use scalar::Scalar;

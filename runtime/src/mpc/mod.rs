@@ -75,17 +75,19 @@
 //! loop the MPC corrects) and [`Status::FALLBACK`].
 
 mod kernels;
+mod layout;
 mod polish;
 mod project;
 mod rows;
+mod scheduled;
 
 pub use project::ProjectFn;
+pub use scheduled::{Law, ScheduledMpc, Varies};
 
 use crate::constraints::InputConstraints;
 use crate::projection::ProjectionOutcome;
 use crate::scalar::{all_finite, Scalar};
 use crate::status::Status;
-use crate::FORMAT_VERSION;
 use kernels::{causal, causal_transposed, mat_vec};
 
 /// The ADMM's parameters, chosen by the generator.
@@ -116,7 +118,7 @@ pub struct AdmmSettings<T> {
 /// N rpb` rows, block-major (block `j`'s state rows, then its input rows).
 #[derive(Clone, Copy, Debug)]
 pub struct Mpc<'a, T, const NU: usize, const NC: usize> {
-    /// Must equal [`FORMAT_VERSION`]; otherwise every call reports
+    /// Must equal [`FORMAT_VERSION`](crate::FORMAT_VERSION); otherwise every call reports
     /// [`Status::INVALID_TABLE`].
     pub format_version: u32,
     /// Blocks `N >= 1`.
@@ -351,90 +353,6 @@ pub struct MpcDims {
     pub rs: usize,
     /// Rows per block.
     pub rpb: usize,
-}
-
-impl<T, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
-    /// The sizes, or `None` when the tables are inconsistent: a wrong
-    /// format version, `N`, `nx`, `NU` or the actuator rows zero, `NU >
-    /// 16`, a limited state out of range, or a table length that does not
-    /// match. A `const fn`, so generated code asserts it at compile time.
-    #[must_use]
-    pub const fn dims(&self) -> Option<MpcDims> {
-        let (n, nx, ns) = (self.horizon, self.x_trim.len(), self.limited.len());
-        let rs = self.state_bounds.len();
-        if self.format_version != FORMAT_VERSION
-            || n == 0
-            || nx == 0
-            || NU == 0
-            || NU > 16
-            || self.input_rows == 0
-            || self.input_rows > NC
-            || nx > 255
-        {
-            return None;
-        }
-        let mut rest = self.limited;
-        while let [first, tail @ ..] = rest {
-            if *first as usize >= nx {
-                return None;
-            }
-            rest = tail;
-        }
-        let ny = ns + NU;
-        let rpb = rs + self.input_rows;
-        let (Some(nv), Some(nr), Some(nsig)) =
-            (n.checked_mul(NU), n.checked_mul(rpb), n.checked_mul(ny))
-        else {
-            return None;
-        };
-        // block-causal S~: ny NU N (N + 1) / 2 entries
-        let Some(tri) = (match n.checked_add(1) {
-            Some(n1) => n.checked_mul(n1),
-            None => None,
-        }) else {
-            return None;
-        };
-        let Some(sg) = (tri / 2).checked_mul(ny * NU) else {
-            return None;
-        };
-        let (Some(st), Some(kk)) = (nsig.checked_mul(nx), nv.checked_mul(nv)) else {
-            return None;
-        };
-        let (Some(pen), Some(gain), Some(rows)) =
-            (n.checked_mul(rs), NU.checked_mul(nx), rs.checked_mul(ns))
-        else {
-            return None;
-        };
-        let penalty_ok = self.penalty.is_empty() || self.penalty.len() == pen;
-        let ok = self.gain.len() == gain
-            && self.input_scale.len() == nv
-            && self.state_rows.len() == rows
-            && self.row_scale.len() == nr
-            && penalty_ok
-            && self.signal_gain.len() == sg
-            && self.signal_state.len() == st
-            && self.kkt_inverse.len() == kk
-            && self.hessian_factor.len() == n * NU * NU;
-        if ok {
-            Some(MpcDims {
-                nx,
-                nv,
-                nr,
-                ns: nsig,
-                ny,
-                rs,
-                rpb,
-            })
-        } else {
-            None
-        }
-    }
-
-    /// `true` when [`Mpc::dims`] accepts the tables.
-    #[must_use]
-    pub const fn layout_ok(&self) -> bool {
-        self.dims().is_some()
-    }
 }
 
 impl<T: Scalar, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {

@@ -6,4 +6,5 @@ mod interp;
 mod mpc;
 mod project;
 mod props;
+mod scheduled;
 mod support;
