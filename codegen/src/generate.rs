@@ -27,6 +27,9 @@ pub struct Generated {
     pub mpc: Option<crate::design::mpc::MpcDesign>,
     /// Size in bytes of the MPC tables (0 without MPC).
     pub mpc_bytes: usize,
+    /// The scheduled MPC, when the spec has `[mpc.schedule]` (then
+    /// [`Generated::mpc`] is its centre node's single-point MPC).
+    pub scheduled_mpc: Option<crate::design::mpc::schedule::ScheduledMpcDesign>,
     /// How long each stage took (never part of the output: the same spec
     /// gives the same bytes whatever these say).
     pub timings: Timings,
@@ -101,16 +104,27 @@ pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
     let grid = grid::run(spec)?;
     let pipeline = start.elapsed();
     let start = Instant::now();
-    let mpc =
-        match spec.mpc {
-            Some(_) => Some(crate::design::mpc::design(spec, None).map_err(|source| {
-                GenerateError::Mpc {
-                    file: spec.file.clone(),
-                    source: Box::new(source),
-                }
-            })?),
-            None => None,
-        };
+    let mpc_err = |source| GenerateError::Mpc {
+        file: spec.file.clone(),
+        source: Box::new(source),
+    };
+    let (mpc, scheduled_mpc) = match &spec.mpc {
+        Some(m) if m.schedule.is_some() => {
+            let law = crate::design::mpc::schedule::LawTable {
+                axes: spec.axes.iter().map(|a| a.breakpoints.clone()).collect(),
+                gain: grid.nodes.iter().map(|n| n.lqr.k.clone()).collect(),
+                x_trim: grid.nodes.iter().map(|n| n.x_trim.clone()).collect(),
+                u_trim: grid.nodes.iter().map(|n| n.u_trim.clone()).collect(),
+            };
+            let d = crate::design::mpc::schedule::design_scheduled(spec, law).map_err(mpc_err)?;
+            (Some(d.centre().clone()), Some(d))
+        }
+        Some(_) => (
+            Some(crate::design::mpc::design(spec, None).map_err(mpc_err)?),
+            None,
+        ),
+        None => (None, None),
+    };
     let mpc_time = start.elapsed();
     let start = Instant::now();
     let source = format!(
@@ -136,6 +150,9 @@ pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
             d.admm.macs_per_iteration(&d.qp),
         );
     }
+    if let Some(d) = &scheduled_mpc {
+        let _ = writeln!(report, "{}", crate::emit::mpc::scheduled_summary(d));
+    }
     let emission = start.elapsed();
     Ok(Generated {
         file_name: format!("{}.rs", spec.name),
@@ -145,6 +162,7 @@ pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
         table_bytes,
         mpc,
         mpc_bytes,
+        scheduled_mpc,
         timings: Timings {
             read: Duration::ZERO,
             pipeline,

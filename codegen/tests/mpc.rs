@@ -145,6 +145,7 @@ fn fresh_states() -> &'static Fresh {
             u_trim: &d.u_trim,
             limits: d.limits(),
             precision: d.precision,
+            scale: None,
         };
         let (refs, excluded) = tune::samples(&inp, 1000, d.tuning.tolerance, 2026).unwrap();
         assert_eq!(refs.len(), 1000);

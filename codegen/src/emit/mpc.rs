@@ -65,6 +65,52 @@ pub fn summary(d: &MpcDesign) -> String {
     )
 }
 
+/// Lines for the report on a scheduled MPC: its grid, what varies, the
+/// count, the midpoints' errors (rounded to 3 digits).
+pub fn scheduled_summary(d: &crate::design::mpc::schedule::ScheduledMpcDesign) -> String {
+    use crate::design::mpc::schedule::TABLE_NAMES;
+    let grid: Vec<String> = d.axes.iter().map(|a| a.len().to_string()).collect();
+    let varies: Vec<String> = (0..7)
+        .map(|i| {
+            format!(
+                "{} {}{:.3e}",
+                TABLE_NAMES[i],
+                if d.varies.has(i) {
+                    "varies "
+                } else {
+                    "shared "
+                },
+                d.spread[i]
+            )
+        })
+        .collect();
+    let worst = d.worst_midpoint();
+    let mids: Vec<String> = d
+        .midpoints
+        .iter()
+        .map(|m| {
+            format!(
+                "{}: worst {:.3e}, median {:.3e} ({} samples, {} active)",
+                m.label, m.worst, m.median, m.samples, m.active
+            )
+        })
+        .collect();
+    format!(
+        "scheduled MPC over {} nodes ({}), correcting the scheduled LQR; rho = {}, {} iterations at \
+         every node; tables per node (largest change over the nodes): {}; midpoints against their \
+         own QP (Clarabel): worst {:.3e} (tolerance {:.3e}); {}. The module's MPC is the centre \
+         node's (the scheduled MPC's tables are not emitted yet).",
+        d.nodes.len(),
+        grid.join(" x "),
+        d.centre().tuning.rho,
+        d.centre().tuning.iterations,
+        varies.join(", "),
+        worst.map_or(0.0, |m| m.worst),
+        d.tolerance,
+        mids.join("; ")
+    )
+}
+
 /// A closed-form projection (`gainsched_runtime::CoupledBox`): the `static`
 /// of its pieces, named `name`, and the `Some(CoupledBox { .. })` that
 /// refers to it.

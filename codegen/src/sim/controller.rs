@@ -6,6 +6,8 @@ use super::scenario::ControllerKind;
 use super::tables::{scheduled_law, ScheduledLaw, NU, NX};
 use crate::design::mpc::admm::{AdmmRunner, HostMemory};
 use crate::design::mpc::host::{HostSolver, HostStatus};
+use crate::design::mpc::sched_runner::{ScheduledMemory, ScheduledRunner};
+use crate::design::mpc::schedule::ScheduledMpcDesign;
 use crate::design::mpc::MpcDesign;
 use crate::grid::GridResult;
 use crate::limits::padded_rows;
@@ -53,8 +55,11 @@ pub struct Design<'a> {
     pub spec: &'a Spec,
     /// Its grid.
     pub grid: &'a GridResult,
-    /// Its MPC, when it has an `[mpc]` section.
+    /// Its MPC, when it has an `[mpc]` section (a scheduled MPC's centre
+    /// node).
     pub mpc: Option<&'a MpcDesign>,
+    /// Its scheduled MPC, when it has `[mpc.schedule]`.
+    pub scheduled: Option<&'a ScheduledMpcDesign>,
 }
 
 fn f32s(v: &[f64]) -> Vec<f32> {
@@ -281,6 +286,170 @@ impl Controller for Clarabel {
     }
 }
 
+/// The runtime's scheduled MPC (table precision), its scheduling variables
+/// read from the state: solves every `every` ticks, applies the scheduled
+/// LQR plus the plan's first correction in between.
+struct ScheduledAdmm {
+    runner: Box<dyn ScheduledRunner>,
+    mem: ScheduledMemory,
+    axes: Vec<usize>,
+    every: usize,
+    tick: usize,
+}
+
+impl Controller for ScheduledAdmm {
+    fn control(&mut self, x: &[f64; NX], x_ref: &[f64; NX]) -> Decision {
+        // the scheduling variables as the firmware sees them (f32 state)
+        let s: Vec<f64> = self.axes.iter().map(|&i| f64::from(x[i] as f32)).collect();
+        let solve = self.tick.is_multiple_of(self.every.max(1));
+        self.tick += 1;
+        let run = if solve {
+            self.runner.run(&s, x, x_ref, &mut self.mem)
+        } else {
+            self.runner.apply(&s, x, x_ref, &mut self.mem)
+        };
+        if run
+            .solve
+            .status
+            .intersects(Status::NON_FINITE_STATE | Status::NON_FINITE_SCHEDULE)
+        {
+            self.tick = 0;
+        }
+        let u: [f64; NU] = core::array::from_fn(|i| run.u0.get(i).copied().unwrap_or(f64::NAN));
+        Decision {
+            u,
+            raw: u,
+            status: run.solve.status,
+            iterations: run.solve.iterations,
+        }
+    }
+}
+
+/// Clarabel on the scheduled MPC's host QP at the scheduling point
+/// (`ScheduledMpcDesign::qp_at`), solved every `every` ticks; every tick
+/// applies the scheduled law there plus the last solve's first correction,
+/// projected.
+struct ScheduledClarabel {
+    design: ScheduledMpcDesign,
+    axes: Vec<usize>,
+    limits: InputConstraints<f64, NU, MAX_ROWS>,
+    tick: usize,
+    correction: [f64; NU],
+    status: Status,
+}
+
+impl Controller for ScheduledClarabel {
+    fn control(&mut self, x: &[f64; NX], x_ref: &[f64; NX]) -> Decision {
+        let s: Vec<f64> = self.axes.iter().map(|&i| x[i]).collect();
+        let (k, ut) = self.design.law_at(&s);
+        let trim: [f64; NU] = core::array::from_fn(|i| ut[i]);
+        let dx: Vec<f64> = (0..NX).map(|i| x[i] - x_ref[i]).collect();
+        if !dx.iter().chain(&s).all(|v| v.is_finite()) {
+            self.tick = 0;
+            self.correction = [0.0; NU];
+            return Decision {
+                u: trim,
+                raw: trim,
+                status: Status::NON_FINITE_STATE | Status::FALLBACK,
+                iterations: 0,
+            };
+        }
+        let mut iterations = 0;
+        if self.tick.is_multiple_of(self.design.centre().every.max(1)) {
+            let (qp, _) = self.design.qp_at(&s);
+            match HostSolver::new(&qp).solve(&dx, x_ref) {
+                Ok(sol) if matches!(sol.status, HostStatus::Solved | HostStatus::AlmostSolved) => {
+                    self.correction = core::array::from_fn(|i| sol.c[i]);
+                    iterations = sol.iterations;
+                    self.status = if sol.active.is_empty() {
+                        Status::EMPTY
+                    } else {
+                        Status::LIMITED
+                    };
+                }
+                _ => {
+                    self.correction = [0.0; NU];
+                    self.status = Status::FALLBACK;
+                }
+            }
+        }
+        self.tick += 1;
+        let raw: [f64; NU] = core::array::from_fn(|i| {
+            trim[i] + self.correction[i] - (0..NX).map(|j| k[(i, j)] * dx[j]).sum::<f64>()
+        });
+        let mut u = trim;
+        let mut status = self.status;
+        match self.limits.project(&raw, &trim, &mut u).outcome {
+            ProjectionOutcome::Inside => {}
+            ProjectionOutcome::Projected | ProjectionOutcome::IterationLimit => {
+                status |= Status::LIMITED
+            }
+            ProjectionOutcome::Failed => {
+                u = trim;
+                status |= Status::FALLBACK;
+            }
+        }
+        Decision {
+            u,
+            raw,
+            status,
+            iterations,
+        }
+    }
+}
+
+fn state_axes(d: &Design<'_>) -> Result<Vec<usize>, String> {
+    d.spec
+        .axes
+        .iter()
+        .map(|a| {
+            a.state_index.ok_or_else(|| {
+                format!(
+                    "axis '{}' is an input; the simulator reads the scheduling variables from \
+                     the state",
+                    a.variable
+                )
+            })
+        })
+        .collect()
+}
+
+fn scheduled(
+    kind: ControllerKind,
+    d: &Design<'_>,
+    s: &ScheduledMpcDesign,
+) -> Result<Box<dyn Controller>, String> {
+    let axes = state_axes(d)?;
+    let every = s.centre().every;
+    if kind == ControllerKind::MpcAdmm {
+        let runner = s.runner().map_err(|e| e.to_string())?;
+        let mem = runner.memory();
+        Ok(Box::new(ScheduledAdmm {
+            runner,
+            mem,
+            axes,
+            every,
+            tick: 0,
+        }))
+    } else {
+        let c = s.centre();
+        if c.h.len() > MAX_ROWS {
+            return Err(format!(
+                "{} actuator rows: the simulator's projection holds {MAX_ROWS}",
+                c.h.len()
+            ));
+        }
+        Ok(Box::new(ScheduledClarabel {
+            design: s.clone(),
+            axes,
+            limits: padded_rows(&c.g, &c.h),
+            tick: 0,
+            correction: [0.0; NU],
+            status: Status::EMPTY,
+        }))
+    }
+}
+
 /// Builds controller `kind` for design `d`.
 pub fn build(kind: ControllerKind, d: &Design<'_>) -> Result<Box<dyn Controller>, ControllerError> {
     let err = |cause: String| ControllerError {
@@ -297,11 +466,17 @@ pub fn build(kind: ControllerKind, d: &Design<'_>) -> Result<Box<dyn Controller>
     }
     match kind {
         ControllerKind::HoverLqr | ControllerKind::ScheduledLqr => lqr(kind, d).map_err(err),
-        ControllerKind::MpcAdmm | ControllerKind::MpcClarabel => {
+        ControllerKind::MpcAdmm | ControllerKind::MpcClarabel if d.scheduled.is_some() => {
+            let s = d
+                .scheduled
+                .ok_or_else(|| err("no scheduled MPC".to_string()))?;
+            scheduled(kind, d, s).map_err(err)
+        }
+        ControllerKind::MpcAdmm | ControllerKind::MpcClarabel | ControllerKind::MpcAdmmPoint => {
             let m = d
                 .mpc
                 .ok_or_else(|| err("the spec has no [mpc] section".to_string()))?;
-            if kind == ControllerKind::MpcAdmm {
+            if kind != ControllerKind::MpcClarabel {
                 let runner = m.runner().map_err(|e| err(e.to_string()))?;
                 let mem = runner.memory();
                 Ok(Box::new(Admm {

@@ -162,6 +162,7 @@ impl Simulation {
             spec: &self.spec,
             grid: &self.generated.grid,
             mpc: self.generated.mpc.as_ref(),
+            scheduled: self.generated.scheduled_mpc.as_ref(),
         };
         let mut c = build(kind, &design)?;
         let setup = Setup {

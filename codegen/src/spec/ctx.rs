@@ -25,6 +25,12 @@ impl Ctx<'_> {
         }
     }
 
+    /// `file:line` of a span, for messages raised after parsing.
+    pub(super) fn location(&self, span: Range<usize>) -> String {
+        let (line, _) = line_col(self.text, span.start);
+        format!("{}:{line}", self.file.display())
+    }
+
     pub(super) fn rows(
         &self,
         what: &str,

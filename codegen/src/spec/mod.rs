@@ -49,7 +49,7 @@ pub mod units;
 
 use crate::model::{Linear, Model, TrimSpec};
 use faer::Mat;
-pub use mpc::{AdmmConfig, MpcConfig};
+pub use mpc::{AdmmConfig, MpcConfig, MpcSchedule};
 pub use state_limits::StateLimits;
 use std::path::{Path, PathBuf};
 

@@ -10,6 +10,13 @@
 //! # Q = { diag = [...] }              # default: [weights] (same syntax and units)
 //! # R = { diag = [...] }
 //!
+//! [mpc.schedule]                     # optional: the MPC on a sub-grid, interpolated
+//! nodes = { theta = [-22.5, 0.0, 22.5] } # per axis, breakpoints of the schedule's
+//!                                     # (its unit); an axis not named: all of them
+//! tolerance = 5.0                     # worst first-input error at the cell midpoints
+//!                                     # against their own QP (SI input units);
+//!                                     # default 2 % of the narrowest input range
+//!
 //! [mpc.admm]
 //! rho = "auto"                        # or a number > 0 (scaled coordinates)
 //! iterations = "auto"                 # or a count >= 1
@@ -67,6 +74,29 @@ pub struct MpcConfig {
     pub r: Mat<f64>,
     /// ADMM settings.
     pub admm: AdmmConfig,
+    /// `[mpc.schedule]`: the MPC designed at the nodes of a sub-grid and
+    /// interpolated; `None`: at [`MpcConfig::point`] only.
+    pub schedule: Option<MpcSchedule>,
+}
+
+/// `[mpc.schedule]`, validated: the MPC grid, a sub-grid of the schedule's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MpcSchedule {
+    /// Per axis, the indices of the schedule's breakpoints that are MPC
+    /// nodes (strictly increasing, at least one).
+    pub nodes: Vec<Vec<usize>>,
+    /// The largest first-input error at the cell midpoints against their
+    /// own QP (SI input units); `None`: [`MpcSchedule::DEFAULT_SHARE`] of the narrowest input range.
+    pub tolerance: Option<f64>,
+    /// Where the section is, for messages (`file:line`).
+    pub at: String,
+}
+
+impl MpcSchedule {
+    /// The default midpoint tolerance: 2 % of the narrowest input range
+    /// (5 V for RoboFly's 250 V), twenty times the ADMM's default (see
+    /// `crate::design::mpc::schedule`).
+    pub const DEFAULT_SHARE: f64 = 2e-2;
 }
 
 /// `[mpc.admm]`, validated: the settings of the target's ADMM and of its
@@ -319,6 +349,26 @@ pub(super) fn resolve(
         }
     };
 
+    let schedule = match &m.schedule {
+        None => None,
+        Some(sc) => Some(schedule(cx, sc, spec, m)?),
+    };
+    // a scheduled MPC's operating point (its single-point variant): the
+    // centre node of its grid
+    let (point, node) = match &schedule {
+        None => (point, node),
+        Some(sc) => {
+            let idx: Vec<usize> = sc.nodes.iter().map(|n| n[(n.len() - 1) / 2]).collect();
+            let values = spec
+                .axes
+                .iter()
+                .zip(&idx)
+                .map(|(a, &i)| a.breakpoints[i])
+                .collect();
+            (values, Some(flat_index(spec, &idx)))
+        }
+    };
+
     let q = match &m.q {
         Some(v) => cx.weight("mpc.Q", v, fx)?,
         None => spec.q.clone(),
@@ -428,6 +478,110 @@ pub(super) fn resolve(
             samples,
             max_iterations,
         },
+        schedule,
+    })
+}
+
+/// `[mpc.schedule]`: every named axis's values must be breakpoints of it.
+fn schedule(
+    cx: &Ctx<'_>,
+    sc: &Spanned<super::raw::RawMpcSchedule>,
+    spec: &Spec,
+    m: &RawMpc,
+) -> Result<MpcSchedule, SpecError> {
+    let raw = sc.get_ref();
+    if let Some(p) = &m.point {
+        return Err(cx.err(
+            p.span(),
+            "mpc.point and [mpc.schedule] exclude each other: a scheduled MPC's point is the \
+             scheduling variable's",
+        ));
+    }
+    for (w, name) in [(&m.q, "Q"), (&m.r, "R")] {
+        if let Some(v) = w {
+            return Err(cx.err(
+                v.span(),
+                format!(
+                    "mpc.{name} with [mpc.schedule]: a scheduled MPC corrects the schedule's \
+                     LQR, so it uses [weights]; remove mpc.{name}"
+                ),
+            ));
+        }
+    }
+    let mut nodes: Vec<Vec<usize>> = spec
+        .axes
+        .iter()
+        .map(|a| (0..a.breakpoints.len()).collect())
+        .collect();
+    if let Some(given) = &raw.nodes {
+        if let Some(k) = given
+            .get_ref()
+            .keys()
+            .find(|k| !spec.axes.iter().any(|a| &a.variable == *k))
+        {
+            let names: Vec<&str> = spec.axes.iter().map(|a| a.variable.as_str()).collect();
+            return Err(cx.err(
+                given.span(),
+                format!(
+                    "mpc.schedule.nodes: '{k}' is not a scheduling variable (axes: {})",
+                    names.join(", ")
+                ),
+            ));
+        }
+        for (a, out) in spec.axes.iter().zip(nodes.iter_mut()) {
+            let Some(v) = given.get_ref().get(&a.variable) else {
+                continue;
+            };
+            let mut idx = Vec::new();
+            for w in v.get_ref() {
+                let si = w * a.factor;
+                let tol = 1e-9 * (1.0 + si.abs());
+                let Some(i) = a.breakpoints.iter().position(|b| (b - si).abs() <= tol) else {
+                    return Err(cx.err(
+                        v.span(),
+                        format!(
+                            "mpc.schedule.nodes.{} = {w} {} is not a breakpoint of axis '{}'",
+                            a.variable, a.unit, a.variable
+                        ),
+                    ));
+                };
+                if idx.last().is_some_and(|l| *l >= i) {
+                    return Err(cx.err(
+                        v.span(),
+                        format!(
+                            "mpc.schedule.nodes.{}: the values must be strictly increasing",
+                            a.variable
+                        ),
+                    ));
+                }
+                idx.push(i);
+            }
+            if idx.is_empty() {
+                return Err(cx.err(
+                    v.span(),
+                    format!(
+                        "mpc.schedule.nodes.{}: give at least one breakpoint",
+                        a.variable
+                    ),
+                ));
+            }
+            *out = idx;
+        }
+    }
+    let tolerance = match &raw.tolerance {
+        None => None,
+        Some(t) if t.get_ref().is_finite() && *t.get_ref() > 0.0 => Some(*t.get_ref()),
+        Some(t) => {
+            return Err(cx.err(
+                t.span(),
+                format!("mpc.schedule.tolerance = {}: must be > 0", t.get_ref()),
+            ))
+        }
+    };
+    Ok(MpcSchedule {
+        nodes,
+        tolerance,
+        at: cx.location(sc.span()),
     })
 }
 

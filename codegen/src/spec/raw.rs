@@ -130,6 +130,17 @@ pub(crate) struct RawMpc {
     pub r: Option<Spanned<toml::Value>>,
     #[serde(default)]
     pub admm: Option<RawAdmm>,
+    #[serde(default)]
+    pub schedule: Option<Spanned<RawMpcSchedule>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawMpcSchedule {
+    #[serde(default)]
+    pub nodes: Option<Spanned<BTreeMap<String, Spanned<Vec<f64>>>>>,
+    #[serde(default)]
+    pub tolerance: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]

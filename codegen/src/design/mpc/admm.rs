@@ -60,6 +60,19 @@ pub fn tables(
     split: Splitting,
     iterations: u32,
 ) -> Result<AdmmTables, MpcError> {
+    tables_scaled(qp, rho, split, iterations, None)
+}
+
+/// [`tables`] with the scalings `(D, e)` given instead of computed from
+/// `qp` (`D` per variable, `e` per row; the scaled Hessian then need not
+/// have a unit diagonal, nor the rows unit norms).
+pub fn tables_scaled(
+    qp: &BlockedQp,
+    rho: f64,
+    split: Splitting,
+    iterations: u32,
+    scale: Option<(&[f64], &[f64])>,
+) -> Result<AdmmTables, MpcError> {
     let Splitting { sigma, alpha } = split;
     let ok = rho.is_finite()
         && rho > 0.0
@@ -73,6 +86,17 @@ pub fn tables(
         )));
     }
     let (nv, nr) = (qp.nv(), qp.nr());
+    if let Some((d, e)) = scale {
+        let ok =
+            d.len() == nv && e.len() == nr && d.iter().chain(e).all(|v| v.is_finite() && *v > 0.0);
+        if !ok {
+            return Err(MpcError::Settings(format!(
+                "scalings of {} and {} entries for {nv} variables and {nr} rows",
+                d.len(),
+                e.len()
+            )));
+        }
+    }
     let d: Vec<f64> = (0..nv)
         .map(|i| {
             let hii = qp.h[(i, i)];
@@ -83,6 +107,10 @@ pub fn tables(
             }
         })
         .collect();
+    let d = match scale {
+        Some((given, _)) => given.to_vec(),
+        None => d,
+    };
     let (a, _) = qp.rows();
     let e: Vec<f64> = (0..nr)
         .map(|r| {
@@ -94,6 +122,10 @@ pub fn tables(
             }
         })
         .collect();
+    let e = match scale {
+        Some((_, given)) => given.to_vec(),
+        None => e,
+    };
     let a_s = Mat::from_fn(nr, nv, |r, c| e[r] * a[(r, c)] * d[c]);
     let h_s = Mat::from_fn(nv, nv, |r, c| d[r] * qp.h[(r, c)] * d[c]);
     let ata = dense::mul_tn(a_s.as_ref(), a_s.as_ref());

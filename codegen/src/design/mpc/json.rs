@@ -127,6 +127,7 @@ impl MpcDesign {
             u_trim: &self.u_trim,
             limits: self.limits(),
             precision: self.precision,
+            scale: None,
         };
         let (refs, _) = tune::samples(&inp, samples, self.tuning.tolerance, EXPORT_SEED)
             .map_err(SolveError::Clarabel)?;

@@ -135,6 +135,8 @@ impl LinearMpc {
             state_limits: self.state_limits.as_ref(),
             admm: &self.admm,
             precision: self.precision,
+            scale: None,
+            penalty: None,
         })?;
         Ok(MpcDesign {
             label: self.label.clone(),
@@ -266,14 +268,16 @@ pub(crate) struct Condense<'a> {
     pub admm: &'a AdmmConfig,
     /// Table precision.
     pub precision: Precision,
+    /// The scalings `(D, e)` instead of the QP's own (see [`TuneInput`]).
+    pub scale: Option<(&'a [f64], &'a [f64])>,
+    /// The soft rows' penalty instead of the automatic one, if the limits
+    /// give none.
+    pub penalty: Option<f64>,
 }
 
-/// The blocked QP (with the automatic penalty of soft state rows unless
-/// the limits give one), and the ADMM's tables and tuning: the part of an
-/// MPC design shared by specs and matrices.
-pub(crate) fn condense_and_tune(
-    c: &Condense<'_>,
-) -> Result<(BlockedQp, AdmmTables, Tuning), MpcError> {
+/// The blocked QP of `c`, with the automatic penalty of soft state rows
+/// unless the limits or `c` give one.
+pub(crate) fn condense(c: &Condense<'_>) -> Result<BlockedQp, MpcError> {
     let mut data = BlockedData {
         a: c.a_d,
         b: c.b_d,
@@ -290,12 +294,22 @@ pub(crate) fn condense_and_tune(
     };
     let mut qp = blocked(&data)?;
     if let Some(l) = c.state_limits.filter(|l| !l.hard) {
-        data.penalty = match l.penalty {
+        data.penalty = match l.penalty.or(c.penalty) {
             Some(mu) => mu,
             None => auto_penalty(&qp, c.lqr, c.x_trim, c.admm.samples)?,
         };
         qp = blocked(&data)?;
     }
+    Ok(qp)
+}
+
+/// The blocked QP (with the automatic penalty of soft state rows unless
+/// the limits give one), and the ADMM's tables and tuning: the part of an
+/// MPC design shared by specs and matrices.
+pub(crate) fn condense_and_tune(
+    c: &Condense<'_>,
+) -> Result<(BlockedQp, AdmmTables, Tuning), MpcError> {
+    let qp = condense(c)?;
     let (admm, tuning) = tune(
         &TuneInput {
             qp: &qp,
@@ -304,6 +318,7 @@ pub(crate) fn condense_and_tune(
             u_trim: c.u_trim,
             limits: c.limits,
             precision: c.precision,
+            scale: c.scale,
         },
         c.admm,
     )?;

@@ -29,6 +29,8 @@ pub mod host;
 pub mod json;
 pub mod linear;
 pub mod predict;
+pub mod sched_runner;
+pub mod schedule;
 pub mod tune;
 
 use crate::design::point::{
@@ -278,7 +280,7 @@ fn operating_point(spec: &Spec, cfg: &MpcConfig) -> Result<(String, OperatingPoi
     Ok((label, op))
 }
 
-fn section(spec: &Spec) -> Result<&MpcConfig, MpcError> {
+pub(crate) fn section(spec: &Spec) -> Result<&MpcConfig, MpcError> {
     spec.mpc.as_ref().ok_or_else(|| MpcError::NoSection {
         file: spec.file.display().to_string(),
     })
@@ -289,7 +291,17 @@ fn section(spec: &Spec) -> Result<&MpcConfig, MpcError> {
 /// exact linearization, zero-order hold, DARE, the blocked QP with the
 /// automatic penalty of soft state rows, and the ADMM's tuning.
 pub fn design(spec: &Spec, blocks: Option<&[usize]>) -> Result<MpcDesign, MpcError> {
-    let cfg = section(spec)?;
+    design_with(spec, section(spec)?, blocks, None)
+}
+
+/// [`design`] with the section `cfg` (its point, its ADMM settings) in
+/// place of the spec's, and the scalings `(D, e)` given.
+pub(crate) fn design_with(
+    spec: &Spec,
+    cfg: &MpcConfig,
+    blocks: Option<&[usize]>,
+    scale: Option<(&[f64], &[f64])>,
+) -> Result<MpcDesign, MpcError> {
     let (blocks, every) = match blocks {
         Some(b) if b.is_empty() || b.contains(&0) => return Err(MpcError::Horizon),
         Some(b) => (b.to_vec(), b[0]),
@@ -309,6 +321,8 @@ pub fn design(spec: &Spec, blocks: Option<&[usize]>) -> Result<MpcDesign, MpcErr
         state_limits: cfg.state_limits.as_ref(),
         admm: &cfg.admm,
         precision: spec.precision,
+        scale,
+        penalty: None,
     })?;
     Ok(MpcDesign {
         label,

@@ -36,7 +36,7 @@
 //! subset settles no later than the whole set, so no later `rho` can need
 //! fewer: the choice is the grid's minimum).
 
-use super::admm::{runner, tables, AdmmRunner, AdmmTables, Splitting};
+use super::admm::{runner, tables, tables_scaled, AdmmRunner, AdmmTables, Splitting};
 use super::host::{HostSolver, HostStatus};
 use super::predict::{sample_states, BlockedQp};
 use super::MpcError;
@@ -139,9 +139,17 @@ pub struct TuneInput<'a> {
     pub limits: Limits<'a>,
     /// Table precision (the ADMM is run in it).
     pub precision: Precision,
+    /// The diagonal scalings `(D, e)` to use instead of the QP's own (a
+    /// scheduled MPC's nodes share its centre's; see
+    /// [`super::admm::tables_scaled`]).
+    pub scale: Option<(&'a [f64], &'a [f64])>,
 }
 
 impl TuneInput<'_> {
+    fn tables(&self, rho: f64, split: Splitting, k: u32) -> Result<AdmmTables, MpcError> {
+        tables_scaled(self.qp, rho, split, k, self.scale)
+    }
+
     fn runner(&self, t: &AdmmTables) -> Result<Box<dyn AdmmRunner>, MpcError> {
         match self.precision {
             Precision::F32 => runner::<f32>(self.qp, t, self.x_trim, self.u_trim, self.limits),
@@ -503,12 +511,12 @@ fn verified(
     let ok = |(e, s): (f64, f64)| e <= tolerance && s <= state_tolerance;
     let mut k = k;
     loop {
-        let t = tables(inp.qp, rho, split, k)?;
+        let t = inp.tables(rho, split, k)?;
         let at_k = final_errors(inp, inp.runner(&t)?.as_ref(), verify);
         let mut found = at_k;
         if ok(at_k) {
             let last = (k + k.div_ceil(2)).min(kmax);
-            let t = tables(inp.qp, rho, split, last)?;
+            let t = inp.tables(rho, split, last)?;
             let c = curves(inp, inp.runner(&t)?.as_ref(), verify, last);
             let window = (k..=last)
                 .map(|j| worst(&c, j))
@@ -553,7 +561,7 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
     };
     let limit = (tolerance / MARGIN, state_tolerance / MARGIN);
     let evaluate = |rho: f64, refs: &[Reference]| -> Result<Curves, MpcError> {
-        let t = tables(inp.qp, rho, split, kmax)?;
+        let t = inp.tables(rho, split, kmax)?;
         let run = inp.runner(&t)?;
         Ok(curves(inp, run.as_ref(), refs, kmax))
     };
@@ -681,7 +689,7 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
     errs.sort_by(f64::total_cmp);
     let lqr_share = |f: &dyn Fn(&Reference) -> bool| refs.iter().filter(|r| f(r)).count();
     let hard = lqr_share(&|r| r.hard);
-    let mut t = tables(inp.qp, rho, split, k)?;
+    let mut t = inp.tables(rho, split, k)?;
     t.infeasibility = if inp.qp.hard {
         // the state tolerance in the scaled rows' units (the largest row
         // scale of a state row), with margin: a plan beyond it is not a

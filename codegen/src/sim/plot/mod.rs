@@ -145,6 +145,7 @@ pub fn controller_color(kind: ControllerKind) -> RGBColor {
         ControllerKind::ScheduledLqr => RGBColor(255, 127, 14),
         ControllerKind::MpcAdmm => RGBColor(44, 160, 44),
         ControllerKind::MpcClarabel => RGBColor(214, 39, 40),
+        ControllerKind::MpcAdmmPoint => RGBColor(148, 103, 189),
     }
 }
 

@@ -58,15 +58,28 @@ pub enum ControllerKind {
     MpcAdmm,
     /// The same MPC solved by Clarabel on the host (the reference).
     MpcClarabel,
+    /// A scheduled spec's MPC at its centre node only (the single-point
+    /// MPC, for comparison), through the runtime's ADMM.
+    MpcAdmmPoint,
 }
 
 impl ControllerKind {
-    /// Every controller, in report order.
-    pub const ALL: [ControllerKind; 4] = [
+    /// The controllers a scenario flies unless it names its own: all but
+    /// the single-point variant of a scheduled MPC.
+    pub const DEFAULT: [ControllerKind; 4] = [
         ControllerKind::HoverLqr,
         ControllerKind::ScheduledLqr,
         ControllerKind::MpcAdmm,
         ControllerKind::MpcClarabel,
+    ];
+
+    /// Every controller, in report order.
+    pub const ALL: [ControllerKind; 5] = [
+        ControllerKind::HoverLqr,
+        ControllerKind::ScheduledLqr,
+        ControllerKind::MpcAdmm,
+        ControllerKind::MpcClarabel,
+        ControllerKind::MpcAdmmPoint,
     ];
 
     /// The name used in scenarios, on the command line and in JSON.
@@ -76,6 +89,7 @@ impl ControllerKind {
             ControllerKind::ScheduledLqr => "scheduled-lqr",
             ControllerKind::MpcAdmm => "mpc-admm",
             ControllerKind::MpcClarabel => "mpc-clarabel",
+            ControllerKind::MpcAdmmPoint => "mpc-admm-point",
         }
     }
 
@@ -86,7 +100,10 @@ impl ControllerKind {
 
     /// Whether it needs the spec's `[mpc]` section.
     pub fn is_mpc(self) -> bool {
-        matches!(self, ControllerKind::MpcAdmm | ControllerKind::MpcClarabel)
+        matches!(
+            self,
+            ControllerKind::MpcAdmm | ControllerKind::MpcClarabel | ControllerKind::MpcAdmmPoint
+        )
     }
 }
 
@@ -478,7 +495,7 @@ impl Scenario {
             None => 1e-4,
         };
         let controllers = match &raw.controllers {
-            None => ControllerKind::ALL.to_vec(),
+            None => ControllerKind::DEFAULT.to_vec(),
             Some(list) => {
                 let mut out = Vec::new();
                 for n in list.get_ref() {

@@ -7,7 +7,7 @@ fn parse(text: &str) -> Result<Scenario, ScenarioError> {
 #[test]
 fn minimal_hold_uses_the_defaults() {
     let s = parse("name = \"h\"\nduration = 2.0\nreference = { kind = \"hold\" }\n").unwrap();
-    assert_eq!(s.controllers, ControllerKind::ALL.to_vec());
+    assert_eq!(s.controllers, ControllerKind::DEFAULT.to_vec());
     assert_eq!(s.realism, Realism::default());
     assert_eq!(s.step, 1e-4);
     assert_eq!(s.reference, Reference::Hold { position: [0.0; 3] });
