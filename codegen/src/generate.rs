@@ -129,8 +129,8 @@ pub fn generate(spec: &Spec) -> Result<Generated, GenerateError> {
     let start = Instant::now();
     let source = format!(
         "{}{}",
-        emit::header(spec, mpc.as_ref()),
-        emit::module(spec, &grid, mpc.as_ref())?
+        emit::header(spec, mpc.as_ref(), scheduled_mpc.as_ref()),
+        emit::module(spec, &grid, mpc.as_ref(), scheduled_mpc.as_ref())?
     );
     let table_bytes = emit::table_bytes(spec);
     let mpc_bytes = mpc

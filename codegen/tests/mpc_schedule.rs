@@ -171,6 +171,28 @@ fn without_an_active_limit_at_a_node_it_is_the_scheduled_lqr() {
     assert_eq!(d.nodes.len(), 9);
 }
 
+/// The emitted module holds the scheduled MPC: its node tables (as many
+/// per node as the design stores), the MPC grid's axes, and no
+/// single-point `MPC`.
+#[test]
+fn the_module_holds_the_scheduled_mpc() {
+    let d = design();
+    let src = &simulation().generated.source;
+    let len = d.node_data(d.centre()).len();
+    assert!(src.contains(&format!("pub const MPC_NODE_LEN: usize = {len};")));
+    assert!(src.contains("pub const MPC_NODES_COUNT: usize = 9;"));
+    assert!(src.contains("pub static MPC_SCHEDULE: gainsched_runtime::ScheduledMpc<"));
+    assert!(src.contains("pub static MPC_AXIS_1: [f32; 3]"));
+    assert!(!src.contains("pub static MPC: "));
+    for name in ["MPC_SIGNAL_STATE", "MPC_KKT_INVERSE"] {
+        assert!(
+            !src.contains(&format!("pub static {name}:")),
+            "{name} varies"
+        );
+    }
+    assert!(src.contains("pub static MPC_ROW_SCALE:"), "e is shared");
+}
+
 /// A malformed `[mpc.schedule]` is a one-line error at its line.
 #[test]
 fn a_bad_schedule_section_is_a_located_error() {

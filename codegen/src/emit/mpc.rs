@@ -3,10 +3,12 @@
 //! asserts, round-trip floats).
 
 use super::tokens::{doc, float_array, float_expr, floats, usize_lit};
+use crate::design::mpc::schedule::{tables_of, ScheduledMpcDesign};
 use crate::design::mpc::MpcDesign;
 use crate::limits::Coupled;
 use crate::spec::Precision;
 use faer::Mat;
+use gainsched_runtime::Varies;
 use proc_macro2::TokenStream;
 use quote::quote;
 
@@ -98,8 +100,7 @@ pub fn scheduled_summary(d: &crate::design::mpc::schedule::ScheduledMpcDesign) -
     format!(
         "scheduled MPC over {} nodes ({}), correcting the scheduled LQR; rho = {}, {} iterations at \
          every node; tables per node (largest change over the nodes): {}; midpoints against their \
-         own QP (Clarabel): worst {:.3e} (tolerance {:.3e}); {}. The module's MPC is the centre \
-         node's (the scheduled MPC's tables are not emitted yet).",
+         own QP (Clarabel): worst {:.3e} (tolerance {:.3e}); {}.",
         d.nodes.len(),
         grid.join(" x "),
         d.centre().tuning.rho,
@@ -173,8 +174,14 @@ fn flat(m: &Mat<f64>, p: Precision) -> syn::Expr {
 }
 
 /// The MPC items (tokens) and the large tables to splice in as syntax trees
-/// (name of the `static`, its value).
-pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, syn::Expr)>) {
+/// (name of the `static`, its value). With `sched`, the scheduled MPC:
+/// `MPC_SCHEDULE`, whose shared part is `d` (the centre node) without the
+/// tables stored per node, and `MPC_NODES`.
+pub fn items(
+    d: &MpcDesign,
+    p: Precision,
+    sched: Option<&ScheduledMpcDesign>,
+) -> (TokenStream, Vec<(&'static str, syn::Expr)>) {
     let ty = match p {
         Precision::F32 => quote!(f32),
         Precision::F64 => quote!(f64),
@@ -205,11 +212,8 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
     let h = floats(&d.h, p);
     let slack = floats(&q.input_b, p);
     let gain = flat(&q.k, p);
-    let scale = float_array(&t.input_scale, p);
     let state_rows = flat(&q.state_g, p);
     let state_bounds = float_array(&q.state_h, p);
-    let penalty = float_array(&t.penalty, p);
-    let hessian_factor = float_array(&t.hessian_factor, p);
     let (rho, inv_rho, sigma, alpha, infeasibility) = (
         float_expr(t.rho, p),
         float_expr(1.0 / t.rho, p),
@@ -218,10 +222,105 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
         float_expr(t.infeasibility, p),
     );
     let iterations = proc_macro2::Literal::u32_unsuffixed(t.iterations);
-    let mpc_doc = doc(&format!(
-        "The MPC (see `gainsched_runtime::Mpc`).\n\n{}.",
-        summary(d)
-    ));
+    let varies = sched.map_or(Varies::NONE, |s| s.varies);
+    // the seven tables a scheduled MPC may store per node: (field, static,
+    // its declaration, its value); a varying one is `&[]` in the shared part
+    let tabs = tables_of(d);
+    let decl: [TokenStream; 7] = [
+        quote!([#ty; MPC_NV]),
+        quote!([#ty; MPC_NR]),
+        quote!([#ty; #n_penalty]),
+        quote!([#ty; #sg_len]),
+        quote!([#ty; MPC_NS * NX]),
+        quote!([#ty; MPC_NV * MPC_NV]),
+        quote!([#ty; MPC_HORIZON * NU * NU]),
+    ];
+    let docs = [
+        "`D`: correction per unit of the scaled variable.",
+        "The rows' scales `e_r`.",
+        "The soft state rows' penalties in the scaled rows (empty: hard rows).",
+        "`S~`, block-causal (see `gainsched_runtime::Mpc::signal_gain`).",
+        "`T`, row-major `MPC_NS x NX`.",
+        "`(H~ + sigma I + rho A~'A~)^-1`, row-major.",
+        "`L` with `H~^-1 = L L'` per block, row-major (the polish's metric).",
+    ];
+    let names = [
+        "MPC_INPUT_SCALE",
+        "MPC_ROW_SCALE",
+        "MPC_PENALTY",
+        "MPC_SIGNAL_GAIN",
+        "MPC_SIGNAL_STATE",
+        "MPC_KKT_INVERSE",
+        "MPC_HESSIAN_FACTOR",
+    ];
+    let mut statics = Vec::new();
+    let mut fields = Vec::new();
+    let mut tables = Vec::new();
+    for i in 0..7 {
+        let id = proc_macro2::Ident::new(names[i], proc_macro2::Span::call_site());
+        if varies.has(i) {
+            fields.push(quote!(&[]));
+            continue;
+        }
+        let (ty_i, doc_i) = (&decl[i], doc(docs[i]));
+        statics.push(quote! {
+            #doc_i
+            pub static #id: #ty_i = [];
+        });
+        fields.push(quote!(&#id));
+        tables.push((names[i], float_array(&tabs[i], p)));
+    }
+    let [f_scale, f_row, f_pen, f_sg, f_st, f_kkt, f_hf] =
+        [0, 1, 2, 3, 4, 5, 6].map(|i| fields[i].clone());
+    let mpc_value = quote! {
+        gainsched_runtime::Mpc {
+            format_version: gainsched_runtime::FORMAT_VERSION,
+            horizon: MPC_HORIZON,
+            x_trim: &MPC_X_TRIM,
+            u_trim: #u_trim,
+            constraints: gainsched_runtime::InputConstraints {
+                g: [#(#g_rows),*],
+                h: #h,
+            },
+            input_rows: NC,
+            gain: &MPC_GAIN,
+            input_scale: #f_scale,
+            limited: &MPC_LIMITED,
+            state_rows: &MPC_STATE_ROWS,
+            state_bounds: &MPC_STATE_BOUNDS,
+            input_slack: #slack,
+            row_scale: #f_row,
+            penalty: #f_pen,
+            signal_gain: #f_sg,
+            signal_state: #f_st,
+            kkt_inverse: #f_kkt,
+            hessian_factor: #f_hf,
+            settings: gainsched_runtime::AdmmSettings {
+                rho: #rho,
+                inv_rho: #inv_rho,
+                sigma: #sigma,
+                alpha: #alpha,
+                iterations: #iterations,
+                infeasibility: #infeasibility,
+            },
+        }
+    };
+    let (mpc_item, check) = match sched {
+        None => {
+            let mpc_doc = doc(&format!(
+                "The MPC (see `gainsched_runtime::Mpc`).\n\n{}.",
+                summary(d)
+            ));
+            (
+                quote! {
+                    #mpc_doc
+                    pub static MPC: gainsched_runtime::Mpc<'static, #ty, NU, NC> = #mpc_value;
+                },
+                quote!(assert!(MPC.layout_ok(), "MPC table lengths match the horizon");),
+            )
+        }
+        Some(sd) => scheduled_items(sd, p, &mpc_value, &mut tables),
+    };
     let tokens = quote! {
         /// MPC horizon (move blocks).
         pub const MPC_HORIZON: usize = #horizon;
@@ -247,62 +346,75 @@ pub fn items(d: &MpcDesign, p: Precision) -> (TokenStream, Vec<(&'static str, sy
         pub static MPC_STATE_ROWS: [#ty; #rs * #n_limited] = #state_rows;
         /// Their bounds, absolute.
         pub static MPC_STATE_BOUNDS: [#ty; #rs] = #state_bounds;
-        /// `D`: correction per unit of the scaled variable.
-        pub static MPC_INPUT_SCALE: [#ty; MPC_NV] = #scale;
-        /// The rows' scales `e_r`.
-        pub static MPC_ROW_SCALE: [#ty; MPC_NR] = [];
-        /// The soft state rows' penalties in the scaled rows (empty: hard rows).
-        pub static MPC_PENALTY: [#ty; #n_penalty] = #penalty;
-        /// `S~`, block-causal (see `gainsched_runtime::Mpc::signal_gain`).
-        pub static MPC_SIGNAL_GAIN: [#ty; #sg_len] = [];
-        /// `T`, row-major `MPC_NS x NX`.
-        pub static MPC_SIGNAL_STATE: [#ty; MPC_NS * NX] = [];
-        /// `(H~ + sigma I + rho A~'A~)^-1`, row-major.
-        pub static MPC_KKT_INVERSE: [#ty; MPC_NV * MPC_NV] = [];
-        /// `L` with `H~^-1 = L L'` per block, row-major (the polish's metric).
-        pub static MPC_HESSIAN_FACTOR: [#ty; MPC_HORIZON * NU * NU] = #hessian_factor;
-        #mpc_doc
-        pub static MPC: gainsched_runtime::Mpc<'static, #ty, NU, NC> = gainsched_runtime::Mpc {
-            format_version: gainsched_runtime::FORMAT_VERSION,
-            horizon: MPC_HORIZON,
-            x_trim: &MPC_X_TRIM,
-            u_trim: #u_trim,
-            constraints: gainsched_runtime::InputConstraints {
-                g: [#(#g_rows),*],
-                h: #h,
-            },
-            input_rows: NC,
-            gain: &MPC_GAIN,
-            input_scale: &MPC_INPUT_SCALE,
-            limited: &MPC_LIMITED,
-            state_rows: &MPC_STATE_ROWS,
-            state_bounds: &MPC_STATE_BOUNDS,
-            input_slack: #slack,
-            row_scale: &MPC_ROW_SCALE,
-            penalty: &MPC_PENALTY,
-            signal_gain: &MPC_SIGNAL_GAIN,
-            signal_state: &MPC_SIGNAL_STATE,
-            kkt_inverse: &MPC_KKT_INVERSE,
-            hessian_factor: &MPC_HESSIAN_FACTOR,
-            settings: gainsched_runtime::AdmmSettings {
-                rho: #rho,
-                inv_rho: #inv_rho,
-                sigma: #sigma,
-                alpha: #alpha,
-                iterations: #iterations,
-                infeasibility: #infeasibility,
-            },
-        };
+        #(#statics)*
+        #mpc_item
         const _: () = {
             assert!(MPC_NV == MPC_HORIZON * NU, "MPC sizes");
-            assert!(MPC.layout_ok(), "MPC table lengths match the horizon");
+            #check
         };
     };
-    let tables = vec![
-        ("MPC_ROW_SCALE", float_array(&t.row_scale, p)),
-        ("MPC_SIGNAL_GAIN", float_array(&t.signal_gain_packed(q), p)),
-        ("MPC_SIGNAL_STATE", flat(&q.signal_x, p)),
-        ("MPC_KKT_INVERSE", flat(&t.kkt_inverse, p)),
-    ];
     (tokens, tables)
+}
+
+/// `MPC_SCHEDULE` and its node tables (see [`items`]): the items and the
+/// layout check; `MPC_NODES` is pushed onto `tables`.
+fn scheduled_items(
+    sd: &ScheduledMpcDesign,
+    p: Precision,
+    shared: &TokenStream,
+    tables: &mut Vec<(&'static str, syn::Expr)>,
+) -> (TokenStream, TokenStream) {
+    let ty = match p {
+        Precision::F32 => quote!(f32),
+        Precision::F64 => quote!(f64),
+    };
+    let data: Vec<f64> = sd.nodes.iter().flat_map(|n| sd.node_data(n)).collect();
+    let len = data.len() / sd.nodes.len().max(1);
+    let (len_l, count_l) = (usize_lit(len), usize_lit(sd.nodes.len()));
+    let axis_ids: Vec<proc_macro2::Ident> = (0..sd.axes.len())
+        .map(|j| proc_macro2::Ident::new(&format!("MPC_AXIS_{j}"), proc_macro2::Span::call_site()))
+        .collect();
+    let axis_items = sd.axes.iter().zip(&axis_ids).map(|(a, id)| {
+        let n = usize_lit(a.len());
+        let v = floats(a, p);
+        quote! {
+            /// Breakpoints of the MPC grid on this axis (a subset of the schedule's).
+            pub static #id: [#ty; #n] = #v;
+        }
+    });
+    let bits = proc_macro2::Literal::u8_unsuffixed(sd.varies.0);
+    let sched_doc = doc(&format!(
+        "The scheduled MPC (see `gainsched_runtime::ScheduledMpc`): it corrects `SCHEDULE`'s \
+         LQR (pass the law from `SCHEDULE.lookup`).\n\n{}",
+        scheduled_summary(sd)
+    ));
+    tables.push(("MPC_NODES", float_array(&data, p)));
+    (
+        quote! {
+            /// Entries per MPC node (the tables `MPC_SCHEDULE.varies` names).
+            pub const MPC_NODE_LEN: usize = #len_l;
+            /// MPC nodes (last axis fastest).
+            pub const MPC_NODES_COUNT: usize = #count_l;
+            /// The interpolation buffer of `MPC_SCHEDULE` (one per controller, beside its workspace).
+            pub type MpcBlend = [#ty; MPC_NODE_LEN];
+            #(#axis_items)*
+            /// The tables of every MPC node, node-major.
+            pub static MPC_NODES: [#ty; MPC_NODES_COUNT * MPC_NODE_LEN] = [];
+            #sched_doc
+            pub static MPC_SCHEDULE: gainsched_runtime::ScheduledMpc<'static, #ty, NU, NC, NS> =
+                gainsched_runtime::ScheduledMpc {
+                    format_version: gainsched_runtime::FORMAT_VERSION,
+                    axes: [#(&#axis_ids),*],
+                    varies: gainsched_runtime::Varies(#bits),
+                    nodes: &MPC_NODES,
+                    shared: #shared,
+                };
+        },
+        quote! {
+            assert!(
+                matches!(MPC_SCHEDULE.node_len(), Some(n) if n == MPC_NODE_LEN),
+                "MPC table lengths match the horizon and the MPC grid"
+            );
+        },
+    )
 }

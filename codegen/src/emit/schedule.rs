@@ -34,6 +34,7 @@ pub fn module(
     spec: &Spec,
     grid: &GridResult,
     mpc: Option<&crate::design::mpc::MpcDesign>,
+    scheduled: Option<&crate::design::mpc::schedule::ScheduledMpcDesign>,
 ) -> Result<String, EmitError> {
     let p = spec.precision;
     let ty = match p {
@@ -139,7 +140,7 @@ pub fn module(
         ),
     };
     let (mpc_tokens, mpc_tables) = match mpc {
-        Some(d) => super::mpc::items(d, p),
+        Some(d) => super::mpc::items(d, p, scheduled),
         None => (TokenStream::new(), Vec::new()),
     };
     let format = proc_macro2::Literal::u32_unsuffixed(gainsched_runtime::FORMAT_VERSION);
@@ -229,7 +230,11 @@ pub fn module(
 }
 
 /// The header: generator version and spec hash, no timestamps.
-pub fn header(spec: &Spec, mpc: Option<&crate::design::mpc::MpcDesign>) -> String {
+pub fn header(
+    spec: &Spec,
+    mpc: Option<&crate::design::mpc::MpcDesign>,
+    scheduled: Option<&crate::design::mpc::schedule::ScheduledMpcDesign>,
+) -> String {
     let file = spec.file.file_name().map_or_else(
         || spec.file.display().to_string(),
         |f| f.to_string_lossy().to_string(),
@@ -255,6 +260,9 @@ pub fn header(spec: &Spec, mpc: Option<&crate::design::mpc::MpcDesign>) -> Strin
         mpc.map_or(String::new(), |d| format!(
             "// {}.\n",
             super::mpc::summary(d)
+        )) + &scheduled.map_or(String::new(), |d| format!(
+            "// {}\n",
+            super::mpc::scheduled_summary(d)
         ))
     )
 }

@@ -229,7 +229,10 @@ pub fn design_scheduled(spec: &Spec, law: LawTable) -> Result<ScheduledMpcDesign
             let c = node_cfg(&idx[n], k);
             match design_with(spec, &c, None, Some((&scale.0, &scale.1))) {
                 Ok(d) => designs[n] = Some(d),
-                Err(MpcError::Tuning(_)) if k < cfg.admm.max_iterations => {
+                Err(MpcError::Tuning(e)) if k < cfg.admm.max_iterations => {
+                    if std::env::var("GS_TRACE").is_ok() {
+                        eprintln!("k {k} node {}: {e}", spec.label(&c.point));
+                    }
                     k = (2 * k).min(cfg.admm.max_iterations);
                     order.remove(pos);
                     order.insert(0, n);
