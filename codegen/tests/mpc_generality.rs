@@ -43,10 +43,19 @@ const SEED: u64 = 0x6765_6e65_7261_6c31;
 /// Seed of the fresh states (the tuner's are `tune::TUNING_SEED` and its
 /// verification seed).
 const FRESH_SEED: u64 = 0x6672_6573_6800_0001;
-/// Systems.
-const SYSTEMS: usize = 30;
-/// Least accepted.
-const ACCEPTED: usize = 28;
+/// Systems the test command checks (the first 24 of the seed's sequence,
+/// to keep CI under its time limit); `MPC_GENERALITY_SYSTEMS=30` runs the
+/// 30 of the measurement below.
+const SYSTEMS: usize = 24;
+/// Least accepted: all but two.
+const REFUSED: usize = 2;
+
+fn systems() -> usize {
+    std::env::var("MPC_GENERALITY_SYSTEMS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(SYSTEMS)
+}
 /// Fresh states checked against Clarabel per accepted system.
 const FRESH: usize = 100;
 
@@ -222,7 +231,7 @@ fn fresh(d: &MpcDesign, lower: &[f64], upper: &[f64]) -> Fresh {
     f
 }
 
-/// Measured on 2026-12-25: 30 of 30 accepted, every fresh state within
+/// Measured on 2026-12-25 with `MPC_GENERALITY_SYSTEMS=30`: 30 of 30 accepted, every fresh state within
 /// tolerance; 624 s on 2 cores. With the polish before its bounded duals
 /// (2026-12-24) system 6 was refused (it did not settle within 200
 /// iterations at any rho), and system 15 once held more rows at their bound
@@ -232,7 +241,8 @@ fn fresh(d: &MpcDesign, lower: &[f64], upper: &[f64]) -> Fresh {
 #[test]
 fn the_tuner_accepts_random_systems_and_the_admm_meets_its_tolerance() {
     let mut rng = SplitMix::new(SEED);
-    let systems: Vec<(LinearMpc, f64)> = (0..SYSTEMS).map(|i| system(&mut rng, i)).collect();
+    let count = systems();
+    let systems: Vec<(LinearMpc, f64)> = (0..count).map(|i| system(&mut rng, i)).collect();
     println!(
         "reference: Clarabel (interior point, 1e-10); target: the runtime's ADMM, f32 tables, \
          AdmmConfig::default()"
@@ -306,10 +316,10 @@ fn the_tuner_accepts_random_systems_and_the_admm_meets_its_tolerance() {
             }
         }
     }
-    println!("accepted {accepted} of {SYSTEMS}");
+    println!("accepted {accepted} of {count}");
     assert!(
-        accepted >= ACCEPTED,
-        "the tuner accepted {accepted} of {SYSTEMS}: {failures:#?}"
+        accepted + REFUSED >= count,
+        "the tuner accepted {accepted} of {count}: {failures:#?}"
     );
     assert!(problems.is_empty(), "{problems:#?}");
 }
