@@ -148,23 +148,11 @@ fn lqr(kind: ControllerKind, d: &Design<'_>) -> Result<Box<dyn Controller>, Stri
             };
             (spec, grid, Schedule::Fixed(fixed))
         }
-        _ => {
-            let idx = d
-                .spec
-                .axes
-                .iter()
-                .map(|a| {
-                    a.state_index.ok_or_else(|| {
-                        format!(
-                            "axis '{}' is an input; the simulator reads the scheduling \
-                             variables from the state",
-                            a.variable
-                        )
-                    })
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            (d.spec.clone(), d.grid.clone(), Schedule::States(idx))
-        }
+        _ => (
+            d.spec.clone(),
+            d.grid.clone(),
+            Schedule::States(state_axes(d)?),
+        ),
     };
     let law = scheduled_law(&spec, &grid).map_err(|e| e.to_string())?;
     let unlimited = scheduled_law(&unlimited(&spec), &grid).map_err(|e| e.to_string())?;

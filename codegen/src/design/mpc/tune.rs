@@ -332,6 +332,33 @@ fn worst(c: &[Vec<(f64, f64)>], k: u32) -> (f64, f64) {
         })
 }
 
+/// [`Curves`] with the complete solves of `kmax` iterations only (the
+/// entries before are infinite): what a given count is checked on.
+fn finals(inp: &TuneInput<'_>, run: &dyn AdmmRunner, refs: &[Reference], kmax: u32) -> Curves {
+    let rows = inp.qp.rows();
+    let b = inp.qp.bounds(inp.x_trim);
+    let with_states = !inp.qp.state_h.is_empty();
+    let fin = |v: f64| if v.is_finite() { v } else { f64::INFINITY };
+    refs.par_iter()
+        .map(|r| {
+            let x: Vec<f64> = inp.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
+            let a = run.run(&x, inp.x_trim, &mut run.memory(), None);
+            let err = inf_dist(&a.u0, &r.u0);
+            let excess = if with_states {
+                let plan: Vec<f64> = a.plan.concat();
+                (violation(inp.qp, &rows, &b, &plan, &r.dx) - r.violation).max(0.0)
+            } else {
+                0.0
+            };
+            let mut e = vec![(f64::INFINITY, f64::INFINITY); kmax as usize];
+            if let Some(last) = e.last_mut() {
+                *last = (fin(err), fin(excess));
+            }
+            e
+        })
+        .collect()
+}
+
 /// The worst first-input error and excess state violation of complete
 /// solves (iterations and polish) over `refs`.
 fn final_errors(inp: &TuneInput<'_>, run: &dyn AdmmRunner, refs: &[Reference]) -> (f64, f64) {
@@ -563,7 +590,13 @@ pub fn tune(inp: &TuneInput<'_>, cfg: &AdmmConfig) -> Result<(AdmmTables, Tuning
     let evaluate = |rho: f64, refs: &[Reference]| -> Result<Curves, MpcError> {
         let t = inp.tables(rho, split, kmax)?;
         let run = inp.runner(&t)?;
-        Ok(curves(inp, run.as_ref(), refs, kmax))
+        Ok(if cfg.iterations.is_some() {
+            // a given count is read at that count only: the complete
+            // solves, without the per-iteration polish of the curves
+            finals(inp, run.as_ref(), refs, kmax)
+        } else {
+            curves(inp, run.as_ref(), refs, kmax)
+        })
     };
     let rank = |c: &[Vec<(f64, f64)>]| -> (u32, f64) {
         let k = match cfg.iterations {
