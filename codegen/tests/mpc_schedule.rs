@@ -20,15 +20,16 @@ fn schedules() -> PathBuf {
 
 /// The MPC sub-grid: the envelope's speeds -0.5, 0, 0.5 m/s and tilts
 /// -22.5, 0, 22.5 deg (the +-30 deg nodes' trims are outside the tilt
-/// limit). The midpoint tolerance is raised from the default 5 V: with the
-/// 80 iterations the nodes need, the polish misses the active set of some
-/// sampled states at two cells (worst 45 V at u = 0.25 m/s, theta = -11.25
-/// deg, medians 0.13 V; issue 21's open point). These tests check the
-/// flights, not the midpoints.
+/// limit). The midpoint tolerance is raised from the default 5 V to 10 V:
+/// at the chosen rho = 10 and 24 iterations one sampled state at the cell
+/// u = -0.25 m/s, theta = -11.25 deg is 5.6 V off its own QP (the polish
+/// runs out of steps there; the medians are 0.13 V, the other cells' worst
+/// 0.5 to 0.7 V; issue 21's open point). These tests check the flights and
+/// the tables, not the midpoints.
 const SCHEDULE: &str = "
 [mpc.schedule]
 nodes = { u = [-0.5, 0.0, 0.5], theta = [-22.5, 0.0, 22.5] }
-tolerance = 100.0
+tolerance = 10.0
 ";
 
 fn spec_with(extra: &str) -> Result<Spec, String> {

@@ -26,6 +26,7 @@
 
 pub mod admm;
 pub mod host;
+mod joint;
 pub mod json;
 pub mod linear;
 pub mod predict;

@@ -9,10 +9,38 @@
 //! firmware's exact axis count.
 
 use super::admm::{AdmmRun, HostMemory, MemoryOf, OwnedMpc, MAX_NC, MAX_NU};
-use super::schedule::{LawTable, ScheduledMpcDesign};
-use super::MpcError;
+use super::{MpcDesign, MpcError};
 use crate::limits::FromF64;
+use faer::Mat;
 use gainsched_runtime::{interpolate, Law, MpcSolve, ScheduledMpc, Status, Varies};
+
+/// The gain schedule the scheduled MPC corrects: its axes (SI) and, per
+/// node (last axis fastest), `K`, the trim state and the trim input.
+#[derive(Debug, Clone)]
+pub struct LawTable {
+    /// Breakpoints per axis, SI.
+    pub axes: Vec<Vec<f64>>,
+    /// `K` per node, `nu x nx`.
+    pub gain: Vec<Mat<f64>>,
+    /// Trim state per node.
+    pub x_trim: Vec<Vec<f64>>,
+    /// Trim input per node.
+    pub u_trim: Vec<Vec<f64>>,
+}
+
+/// What the runner is built from: a scheduled MPC's tables.
+pub struct RunnerInput<'a> {
+    /// The centre node's design (the shared tables and settings).
+    pub centre: &'a MpcDesign,
+    /// The tables stored per node.
+    pub varies: Varies,
+    /// The MPC grid's breakpoints per axis, SI.
+    pub axes: &'a [Vec<f64>],
+    /// Every node's varying tables, node-major.
+    pub nodes: Vec<f64>,
+    /// The law.
+    pub law: &'a LawTable,
+}
 
 /// Axes the host runner interpolates over (the runtime's maximum).
 pub const HOST_AXES: usize = 4;
@@ -242,17 +270,12 @@ impl<T: BlendOf, const NU: usize> ScheduledRunner for Owned<T, NU> {
 }
 
 fn boxed<T: BlendOf, const NU: usize>(
-    d: &ScheduledMpcDesign,
+    d: &RunnerInput<'_>,
 ) -> Result<Box<dyn ScheduledRunner>, MpcError> {
-    let c = d.centre();
+    let c = d.centre;
     let base = OwnedMpc::<T, NU, MAX_NC>::new(&c.qp, &c.admm, &c.x_trim, &c.u_trim, c.limits())?;
-    let varies = d.varies();
-    let nodes: Vec<T> = d
-        .nodes
-        .iter()
-        .flat_map(|n| d.node_data(n))
-        .map(T::from_f64)
-        .collect();
+    let varies = d.varies;
+    let nodes: Vec<T> = d.nodes.iter().map(|v| T::from_f64(*v)).collect();
     let mut axes: Vec<Vec<T>> = d
         .axes
         .iter()
@@ -264,7 +287,7 @@ fn boxed<T: BlendOf, const NU: usize>(
         varies,
         axes,
         nodes,
-        law: OwnedLaw::new(&d.law),
+        law: OwnedLaw::new(d.law),
         node_len: 0,
     };
     let node_len = o
@@ -276,9 +299,9 @@ fn boxed<T: BlendOf, const NU: usize>(
 
 /// The runtime's scheduled MPC over `d`'s tables in precision `T`.
 pub fn scheduled_runner<T: BlendOf>(
-    d: &ScheduledMpcDesign,
+    d: &RunnerInput<'_>,
 ) -> Result<Box<dyn ScheduledRunner>, MpcError> {
-    let c = d.centre();
+    let c = d.centre;
     let (nu, nc) = (c.qp.nu, c.qp.input_b.len());
     if nu == 0 || nu > MAX_NU || nc == 0 || nc > MAX_NC || d.axes.len() > HOST_AXES {
         return Err(MpcError::TooLarge {

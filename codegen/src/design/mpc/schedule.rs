@@ -28,29 +28,18 @@
 //! first-input error exceeds the tolerance is a generation error naming
 //! its cell.
 
+use super::admm::Splitting;
+use super::joint;
 use super::linear::{condense, Condense};
-use super::sched_runner::{scheduled_runner, ScheduledRunner};
+pub use super::sched_runner::LawTable;
+use super::sched_runner::{scheduled_runner, RunnerInput, ScheduledRunner};
 use super::tune::{self, TuneInput};
-use super::{design_with, operating_point, section, MpcDesign, MpcError};
+use super::{operating_point, section, MpcDesign, MpcError};
 use crate::limits::Limits;
 use crate::spec::{MpcSchedule, Precision, Spec};
 use faer::Mat;
 use gainsched_runtime::Varies;
 use rayon::prelude::*;
-
-/// The gain schedule the scheduled MPC corrects: its axes (SI) and, per
-/// node (last axis fastest), `K`, the trim state and the trim input.
-#[derive(Debug, Clone)]
-pub struct LawTable {
-    /// Breakpoints per axis, SI.
-    pub axes: Vec<Vec<f64>>,
-    /// `K` per node, `nu x nx`.
-    pub gain: Vec<Mat<f64>>,
-    /// Trim state per node.
-    pub x_trim: Vec<Vec<f64>>,
-    /// Trim input per node.
-    pub u_trim: Vec<Vec<f64>>,
-}
 
 /// The errors at one cell's midpoint.
 #[derive(Debug, Clone, PartialEq)]
@@ -154,9 +143,16 @@ impl ScheduledMpcDesign {
     /// The runtime's scheduled MPC over these tables, in the table
     /// precision.
     pub fn runner(&self) -> Result<Box<dyn ScheduledRunner>, MpcError> {
+        let inp = RunnerInput {
+            centre: self.centre(),
+            varies: self.varies,
+            axes: &self.axes,
+            nodes: self.nodes.iter().flat_map(|n| self.node_data(n)).collect(),
+            law: &self.law,
+        };
         match self.centre().precision {
-            Precision::F32 => scheduled_runner::<f32>(self),
-            Precision::F64 => scheduled_runner::<f64>(self),
+            Precision::F32 => scheduled_runner::<f32>(&inp),
+            Precision::F64 => scheduled_runner::<f64>(&inp),
         }
     }
 
@@ -194,10 +190,6 @@ pub fn design_scheduled(spec: &Spec, law: LawTable) -> Result<ScheduledMpcDesign
         .schedule
         .as_ref()
         .ok_or_else(|| MpcError::Settings("the spec has no [mpc.schedule]".into()))?;
-    // the centre, tuned: rho, a first count, the scalings
-    let first = design_with(spec, cfg, None, None)?;
-    let rho = first.tuning.rho;
-    let scale = (first.admm.input_scale.clone(), first.admm.row_scale.clone());
     let idx = combinations(&sc.nodes);
     let flat = |ix: &[usize]| {
         spec.axes
@@ -207,7 +199,7 @@ pub fn design_scheduled(spec: &Spec, law: LawTable) -> Result<ScheduledMpcDesign
     };
     let centre_ix: Vec<usize> = sc.nodes.iter().map(|n| n[(n.len() - 1) / 2]).collect();
     let centre = idx.iter().position(|ix| *ix == centre_ix).unwrap_or(0);
-    let node_cfg = |ix: &[usize], k: u32| {
+    let node_cfg = |ix: &[usize]| {
         let mut c = cfg.clone();
         c.point = spec
             .axes
@@ -216,38 +208,49 @@ pub fn design_scheduled(spec: &Spec, law: LawTable) -> Result<ScheduledMpcDesign
             .map(|(a, &i)| a.breakpoints[i])
             .collect();
         c.node = Some(flat(ix));
-        c.admm.rho = Some(rho);
-        c.admm.iterations = Some(k);
         c
     };
-    let mut k = first.tuning.iterations;
-    // the node that failed last is tried first
-    let mut order: Vec<usize> = (0..idx.len()).collect();
-    let nodes = 'count: loop {
-        let mut designs: Vec<Option<MpcDesign>> = vec![None; idx.len()];
-        for (pos, &n) in order.clone().iter().enumerate() {
-            let c = node_cfg(&idx[n], k);
-            match design_with(spec, &c, None, Some((&scale.0, &scale.1))) {
-                Ok(d) => designs[n] = Some(d),
-                Err(MpcError::Tuning(e)) if k < cfg.admm.max_iterations => {
-                    if std::env::var("GS_TRACE").is_ok() {
-                        eprintln!("k {k} node {}: {e}", spec.label(&c.point));
-                    }
-                    k = (2 * k).min(cfg.admm.max_iterations);
-                    order.remove(pos);
-                    order.insert(0, n);
-                    continue 'count;
-                }
-                Err(e) => {
-                    return Err(MpcError::Tuning(format!(
-                        "scheduled MPC, node {}: {e}",
-                        spec.label(&c.point)
-                    )))
-                }
-            }
-        }
-        break designs.into_iter().flatten().collect::<Vec<_>>();
+    // the centre's scalings D, e (they depend on H and the rows, not on
+    // the penalty), for every node
+    let split = Splitting {
+        sigma: cfg.admm.sigma,
+        alpha: cfg.admm.alpha,
     };
+    let scale = {
+        let cc = node_cfg(&centre_ix);
+        let (_, op) = operating_point(spec, &cc)?;
+        let c = &spec.constraints;
+        let qp = condense(&Condense {
+            a_d: &op.design_a,
+            b_d: &op.design_b,
+            r: &cc.r,
+            lqr: &op.lqr,
+            blocks: &cc.blocks,
+            limits: Limits { g: &c.g, h: &c.h },
+            x_trim: &op.trim.x,
+            u_trim: &op.trim.u,
+            state_limits: cc.state_limits.as_ref(),
+            admm: &cc.admm,
+            precision: spec.precision,
+            scale: None,
+            penalty: Some(1.0),
+        })?;
+        let t = super::admm::tables(&qp, 1.0, split, 1)?;
+        (t.input_scale, t.row_scale)
+    };
+    let sh = joint::Shared {
+        scale: (&scale.0, &scale.1),
+        split,
+    };
+    let problems = idx
+        .iter()
+        .map(|ix| joint::node_problem(spec, &node_cfg(ix), sh))
+        .collect::<Result<Vec<_>, _>>()?;
+    let chosen = joint::choose(spec, cfg, &problems, sh)?;
+    let nodes = problems
+        .into_iter()
+        .map(|n| joint::node_design(spec, cfg, n, sh, chosen))
+        .collect::<Result<Vec<_>, _>>()?;
     // what varies
     let tabs: Vec<[Vec<f64>; 7]> = nodes.iter().map(tables_of).collect();
     let mut varies = Varies::NONE;
@@ -274,7 +277,8 @@ pub fn design_scheduled(spec: &Spec, law: LawTable) -> Result<ScheduledMpcDesign
         }
     }
     let tolerance = sc.tolerance.unwrap_or_else(|| {
-        MpcSchedule::DEFAULT_SHARE * tune::default_tolerance(first.limits()) / 1e-3
+        let c = &spec.constraints;
+        MpcSchedule::DEFAULT_SHARE * tune::default_tolerance(Limits { g: &c.g, h: &c.h }) / 1e-3
     });
     let axes: Vec<Vec<f64>> = spec
         .axes

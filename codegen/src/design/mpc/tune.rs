@@ -359,6 +359,47 @@ fn finals(inp: &TuneInput<'_>, run: &dyn AdmmRunner, refs: &[Reference], kmax: u
         .collect()
 }
 
+/// Per sample of `refs`, the first-input error and the excess state
+/// violation of the complete solve over the tables `t` (for the scheduled
+/// MPC's joint choice of `rho` and the count, `super::joint`).
+pub(crate) fn errors_at(
+    inp: &TuneInput<'_>,
+    t: &AdmmTables,
+    refs: &[Reference],
+) -> Result<Vec<(f64, f64)>, MpcError> {
+    let run = inp.runner(t)?;
+    Ok(finals(inp, run.as_ref(), refs, t.iterations.max(1))
+        .into_iter()
+        .map(|e| e.last().copied().unwrap_or((f64::INFINITY, f64::INFINITY)))
+        .collect())
+}
+
+/// Whether every sample of `refs` is within `(tolerance, state_tolerance)`
+/// after the complete solve over `t`; stops at the first that is not.
+pub(crate) fn all_within(
+    inp: &TuneInput<'_>,
+    t: &AdmmTables,
+    refs: &[Reference],
+    (tolerance, state_tolerance): (f64, f64),
+) -> Result<bool, MpcError> {
+    let run = inp.runner(t)?;
+    let rows = inp.qp.rows();
+    let b = inp.qp.bounds(inp.x_trim);
+    let with_states = !inp.qp.state_h.is_empty();
+    Ok(refs.par_iter().all(|r| {
+        let x: Vec<f64> = inp.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
+        let a = run.run(&x, inp.x_trim, &mut run.memory(), None);
+        let err = inf_dist(&a.u0, &r.u0);
+        let excess = if with_states {
+            let plan: Vec<f64> = a.plan.concat();
+            (violation(inp.qp, &rows, &b, &plan, &r.dx) - r.violation).max(0.0)
+        } else {
+            0.0
+        };
+        err <= tolerance && excess <= state_tolerance
+    }))
+}
+
 /// The worst first-input error and excess state violation of complete
 /// solves (iterations and polish) over `refs`.
 fn final_errors(inp: &TuneInput<'_>, run: &dyn AdmmRunner, refs: &[Reference]) -> (f64, f64) {
