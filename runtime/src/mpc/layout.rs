@@ -9,14 +9,12 @@ use crate::FORMAT_VERSION;
 /// the order of their bits in [`crate::Varies`] and in a node's data.
 pub(crate) const TABLES: usize = 7;
 
-/// The sizes of a table set and the lengths of its [`TABLES`] tables
+/// The lengths of a table set's [`TABLES`] tables
 /// (`input_scale`, `row_scale`, `penalty` of soft rows, `signal_gain`,
 /// `signal_state`, `kkt_inverse`, `hessian_factor`), plus the gain's and
 /// the state rows'.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Layout {
-    /// The sizes.
-    pub dims: MpcDims,
     /// The lengths of the tables, in [`crate::Varies`] order (the penalty's
     /// is that of soft rows, `N rs`).
     pub lengths: [usize; TABLES],
@@ -85,15 +83,6 @@ pub(crate) const fn layout<const NU: usize, const NC: usize>(
         return None;
     };
     Some(Layout {
-        dims: MpcDims {
-            nx,
-            nv,
-            nr,
-            ns: nsig,
-            ny,
-            rs,
-            rpb,
-        },
         lengths: [nv, nr, pen, sg, st, kk, hf],
         gain,
         state_rows: rows,
@@ -119,24 +108,79 @@ impl<T, const NU: usize, const NC: usize> Mpc<'_, T, NU, NC> {
     /// format version, `N`, `nx`, `NU` or the actuator rows zero, `NU >
     /// 16`, a limited state out of range, or a table length that does not
     /// match. A `const fn`, so generated code asserts it at compile time.
+    ///
+    /// The same sizes as `layout` in this module, written out again: through its
+    /// returned struct the firmware's solve grew by 510 bytes of flash
+    /// (the single-point image has 152 to spare), so the two are kept in
+    /// step by the scheduled MPC's tests instead (a node's tables of the
+    /// shipped MPC must fill `node_len` exactly).
     #[must_use]
     pub const fn dims(&self) -> Option<MpcDims> {
-        let Some(l) = self.layout() else {
+        let (n, nx, ns) = (self.horizon, self.x_trim.len(), self.limited.len());
+        let rs = self.state_bounds.len();
+        if self.format_version != FORMAT_VERSION
+            || n == 0
+            || nx == 0
+            || NU == 0
+            || NU > 16
+            || self.input_rows == 0
+            || self.input_rows > NC
+            || nx > 255
+        {
+            return None;
+        }
+        let mut rest = self.limited;
+        while let [first, tail @ ..] = rest {
+            if *first as usize >= nx {
+                return None;
+            }
+            rest = tail;
+        }
+        let ny = ns + NU;
+        let rpb = rs + self.input_rows;
+        let (Some(nv), Some(nr), Some(nsig)) =
+            (n.checked_mul(NU), n.checked_mul(rpb), n.checked_mul(ny))
+        else {
             return None;
         };
-        let [nv, nr, pen, sg, st, kk, hf] = l.lengths;
+        // block-causal S~: ny NU N (N + 1) / 2 entries
+        let Some(tri) = (match n.checked_add(1) {
+            Some(n1) => n.checked_mul(n1),
+            None => None,
+        }) else {
+            return None;
+        };
+        let Some(sg) = (tri / 2).checked_mul(ny * NU) else {
+            return None;
+        };
+        let (Some(st), Some(kk)) = (nsig.checked_mul(nx), nv.checked_mul(nv)) else {
+            return None;
+        };
+        let (Some(pen), Some(gain), Some(rows)) =
+            (n.checked_mul(rs), NU.checked_mul(nx), rs.checked_mul(ns))
+        else {
+            return None;
+        };
         let penalty_ok = self.penalty.is_empty() || self.penalty.len() == pen;
-        let ok = self.gain.len() == l.gain
+        let ok = self.gain.len() == gain
             && self.input_scale.len() == nv
-            && self.state_rows.len() == l.state_rows
+            && self.state_rows.len() == rows
             && self.row_scale.len() == nr
             && penalty_ok
             && self.signal_gain.len() == sg
             && self.signal_state.len() == st
             && self.kkt_inverse.len() == kk
-            && self.hessian_factor.len() == hf;
+            && self.hessian_factor.len() == n * NU * NU;
         if ok {
-            Some(l.dims)
+            Some(MpcDims {
+                nx,
+                nv,
+                nr,
+                ns: nsig,
+                ny,
+                rs,
+                rpb,
+            })
         } else {
             None
         }
