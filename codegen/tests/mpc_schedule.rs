@@ -150,7 +150,6 @@ fn without_an_active_limit_at_a_node_it_is_the_scheduled_lqr() {
             .wrapping_add(1442695040888963407);
         ((rng >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     };
-    let mut checked = 0;
     for _ in 0..40 {
         let x: Vec<f64> = n.x_trim.iter().map(|v| v + 1e-3 * next()).collect();
         let mut mem = runner.memory();
@@ -164,9 +163,7 @@ fn without_an_active_limit_at_a_node_it_is_the_scheduled_lqr() {
         for (a, b) in run.u0.iter().zip(u) {
             assert!((a - f64::from(b)).abs() <= 1e-4, "{:?} vs {u:?}", run.u0);
         }
-        checked += 1;
     }
-    assert_eq!(checked, 40);
     // and the tables that vary over the sub-grid are stored per node
     assert!(d.varies.has(4), "the prediction T varies");
     assert_eq!(d.nodes.len(), 9);

@@ -248,29 +248,46 @@ impl Controller for Clarabel {
                 }
             }
         }
-        let k = &d.qp.k;
-        let raw: [f64; NU] = core::array::from_fn(|i| {
-            trim[i] + self.correction[i] - (0..NX).map(|j| k[(i, j)] * dx[j]).sum::<f64>()
-        });
-        let mut u = trim;
-        let outcome = self.limits.project(&raw, &trim, &mut u).outcome;
-        let mut status = self.status;
-        match outcome {
-            ProjectionOutcome::Inside => {}
-            ProjectionOutcome::Projected | ProjectionOutcome::IterationLimit => {
-                status |= Status::LIMITED
-            }
-            ProjectionOutcome::Failed => {
-                u = trim;
-                status |= Status::FALLBACK;
-            }
-        }
-        Decision {
-            u,
-            raw,
-            status,
+        corrected(
+            &self.limits,
+            (&d.qp.k, &trim),
+            &self.correction,
+            &dx,
+            self.status,
             iterations,
+        )
+    }
+}
+
+/// The host reference's input: `u_trim - K dx + c_0` (the law plus the
+/// last solve's first correction), projected onto the limits.
+fn corrected(
+    limits: &InputConstraints<f64, NU, MAX_ROWS>,
+    (k, trim): (&Mat<f64>, &[f64; NU]),
+    correction: &[f64; NU],
+    dx: &[f64],
+    mut status: Status,
+    iterations: u32,
+) -> Decision {
+    let raw: [f64; NU] = core::array::from_fn(|i| {
+        trim[i] + correction[i] - (0..NX).map(|j| k[(i, j)] * dx[j]).sum::<f64>()
+    });
+    let mut u = *trim;
+    match limits.project(&raw, trim, &mut u).outcome {
+        ProjectionOutcome::Inside => {}
+        ProjectionOutcome::Projected | ProjectionOutcome::IterationLimit => {
+            status |= Status::LIMITED
         }
+        ProjectionOutcome::Failed => {
+            u = *trim;
+            status |= Status::FALLBACK;
+        }
+    }
+    Decision {
+        u,
+        raw,
+        status,
+        iterations,
     }
 }
 
@@ -362,27 +379,14 @@ impl Controller for ScheduledClarabel {
             }
         }
         self.tick += 1;
-        let raw: [f64; NU] = core::array::from_fn(|i| {
-            trim[i] + self.correction[i] - (0..NX).map(|j| k[(i, j)] * dx[j]).sum::<f64>()
-        });
-        let mut u = trim;
-        let mut status = self.status;
-        match self.limits.project(&raw, &trim, &mut u).outcome {
-            ProjectionOutcome::Inside => {}
-            ProjectionOutcome::Projected | ProjectionOutcome::IterationLimit => {
-                status |= Status::LIMITED
-            }
-            ProjectionOutcome::Failed => {
-                u = trim;
-                status |= Status::FALLBACK;
-            }
-        }
-        Decision {
-            u,
-            raw,
-            status,
+        corrected(
+            &self.limits,
+            (&k, &trim),
+            &self.correction,
+            &dx,
+            self.status,
             iterations,
-        }
+        )
     }
 }
 

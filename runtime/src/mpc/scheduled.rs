@@ -35,7 +35,7 @@
 //! axes), once per solve; the solve is [`Mpc::solve_with`]'s. Between
 //! solves [`ScheduledMpc::apply_with`] needs the law only.
 
-use super::layout::TABLES;
+use super::layout::{Layout, TABLES};
 use super::{AdmmMemory, Mpc, MpcSolve, ProjectFn};
 use crate::interp::{blend_flat, Stencil};
 use crate::scalar::Scalar;
@@ -120,6 +120,14 @@ impl<T, const NU: usize, const NC: usize, const NS: usize> ScheduledMpc<'_, T, N
     /// [`ScheduledMpc::nodes`] not one node's data per grid node.
     #[must_use]
     pub const fn node_len(&self) -> Option<usize> {
+        match self.sized() {
+            Some((_, len)) => Some(len),
+            None => None,
+        }
+    }
+
+    /// The shared part's layout and [`ScheduledMpc::node_len`].
+    const fn sized(&self) -> Option<(Layout, usize)> {
         let s = &self.shared;
         if self.format_version != FORMAT_VERSION || NS > 4 {
             return None;
@@ -168,7 +176,7 @@ impl<T, const NU: usize, const NC: usize, const NS: usize> ScheduledMpc<'_, T, N
             rest = tail;
         }
         match nodes.checked_mul(len) {
-            Some(total) if total == self.nodes.len() => Some(len),
+            Some(total) if total == self.nodes.len() => Some((l, len)),
             _ => None,
         }
     }
@@ -193,8 +201,18 @@ impl<T: Scalar, const NU: usize, const NC: usize, const NS: usize> ScheduledMpc<
         law: &Law<'b, T, NU>,
         blend: &'b [T],
     ) -> Option<Mpc<'b, T, NU, NC>> {
-        let len = self.node_len()?;
-        let l = self.shared.layout()?;
+        let (l, len) = self.sized()?;
+        self.assemble(law, blend, &l, len)
+    }
+
+    /// [`ScheduledMpc::with_law`] for a known layout `l` and node length.
+    fn assemble<'b>(
+        &'b self,
+        law: &Law<'b, T, NU>,
+        blend: &'b [T],
+        l: &Layout,
+        len: usize,
+    ) -> Option<Mpc<'b, T, NU, NC>> {
         if blend.len() != len {
             return None;
         }
@@ -247,7 +265,7 @@ impl<T: Scalar, const NU: usize, const NC: usize, const NS: usize> ScheduledMpc<
         law: &Law<'b, T, NU>,
         blend: &'b mut [T],
     ) -> (Option<Mpc<'b, T, NU, NC>>, Status) {
-        let Some(len) = self.node_len() else {
+        let Some((l, len)) = self.sized() else {
             return (None, Status::INVALID_TABLE);
         };
         let Some((st, status)) = Stencil::new(&self.axes, s) else {
@@ -257,7 +275,7 @@ impl<T: Scalar, const NU: usize, const NC: usize, const NS: usize> ScheduledMpc<
             return (None, Status::INVALID_TABLE);
         }
         let blend: &'b [T] = blend;
-        match self.with_law(law, blend) {
+        match self.assemble(law, blend, &l, len) {
             Some(m) => (Some(m), status),
             None => (None, Status::INVALID_TABLE),
         }

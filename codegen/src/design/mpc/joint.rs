@@ -60,21 +60,8 @@ pub(crate) fn node_problem(
 ) -> Result<NodeProblem, MpcError> {
     let (label, op) = operating_point(spec, cfg)?;
     let lim = limits(spec);
-    let qp = condense(&Condense {
-        a_d: &op.design_a,
-        b_d: &op.design_b,
-        r: &cfg.r,
-        lqr: &op.lqr,
-        blocks: &cfg.blocks,
-        limits: lim,
-        x_trim: &op.trim.x,
-        u_trim: &op.trim.u,
-        state_limits: cfg.state_limits.as_ref(),
-        admm: &cfg.admm,
-        precision: spec.precision,
-        scale: Some(sh.scale),
-        penalty: None,
-    })?;
+    let qp = condense_at(spec, cfg, &op, None)?;
+
     let tolerance = cfg
         .admm
         .tolerance
@@ -102,6 +89,32 @@ pub(crate) fn node_problem(
         excluded,
         tolerance,
         state_tolerance,
+    })
+}
+
+/// The QP at the operating point `op` of `cfg` (its blocks, limits and
+/// state limits), with the soft rows' penalty `penalty`, or the automatic
+/// one.
+pub(crate) fn condense_at(
+    spec: &Spec,
+    cfg: &MpcConfig,
+    op: &OperatingPoint,
+    penalty: Option<f64>,
+) -> Result<BlockedQp, MpcError> {
+    condense(&Condense {
+        a_d: &op.design_a,
+        b_d: &op.design_b,
+        r: &cfg.r,
+        lqr: &op.lqr,
+        blocks: &cfg.blocks,
+        limits: limits(spec),
+        x_trim: &op.trim.x,
+        u_trim: &op.trim.u,
+        state_limits: cfg.state_limits.as_ref(),
+        admm: &cfg.admm,
+        precision: spec.precision,
+        scale: None,
+        penalty,
     })
 }
 

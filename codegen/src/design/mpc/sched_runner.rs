@@ -246,8 +246,7 @@ impl<T: BlendOf, const NU: usize> Owned<T, NU> {
             }
         };
         r.status |= law_status;
-        let blend = blend.clone();
-        self.finish(u, r, admm, &blend)
+        self.finish(u, r, admm, blend)
     }
 }
 

@@ -30,7 +30,6 @@
 
 use super::admm::Splitting;
 use super::joint;
-use super::linear::{condense, Condense};
 pub use super::sched_runner::LawTable;
 use super::sched_runner::{scheduled_runner, RunnerInput, ScheduledRunner};
 use super::tune::{self, TuneInput};
@@ -219,22 +218,8 @@ pub fn design_scheduled(spec: &Spec, law: LawTable) -> Result<ScheduledMpcDesign
     let scale = {
         let cc = node_cfg(&centre_ix);
         let (_, op) = operating_point(spec, &cc)?;
-        let c = &spec.constraints;
-        let qp = condense(&Condense {
-            a_d: &op.design_a,
-            b_d: &op.design_b,
-            r: &cc.r,
-            lqr: &op.lqr,
-            blocks: &cc.blocks,
-            limits: Limits { g: &c.g, h: &c.h },
-            x_trim: &op.trim.x,
-            u_trim: &op.trim.u,
-            state_limits: cc.state_limits.as_ref(),
-            admm: &cc.admm,
-            precision: spec.precision,
-            scale: None,
-            penalty: Some(1.0),
-        })?;
+        let qp = joint::condense_at(spec, &cc, &op, Some(1.0))?;
+
         let t = super::admm::tables(&qp, 1.0, split, 1)?;
         (t.input_scale, t.row_scale)
     };
@@ -343,21 +328,7 @@ fn midpoints(spec: &Spec, d: &ScheduledMpcDesign) -> Result<Vec<Midpoint>, MpcEr
         mc.point = point.clone();
         mc.node = None;
         let (label, op) = operating_point(spec, &mc)?;
-        let qp = condense(&Condense {
-            a_d: &op.design_a,
-            b_d: &op.design_b,
-            r: &mc.r,
-            lqr: &op.lqr,
-            blocks: &mc.blocks,
-            limits,
-            x_trim: &op.trim.x,
-            u_trim: &op.trim.u,
-            state_limits: mc.state_limits.as_ref(),
-            admm: &mc.admm,
-            precision: spec.precision,
-            scale: None,
-            penalty: None,
-        })?;
+        let qp = joint::condense_at(spec, &mc, &op, None)?;
         let inp = TuneInput {
             qp: &qp,
             p: &op.lqr.p,

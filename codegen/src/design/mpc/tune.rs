@@ -332,27 +332,49 @@ fn worst(c: &[Vec<(f64, f64)>], k: u32) -> (f64, f64) {
         })
 }
 
+/// The rows and bounds a complete solve is checked against.
+struct Check<'a> {
+    inp: &'a TuneInput<'a>,
+    rows: (Mat<f64>, Mat<f64>),
+    b: Vec<f64>,
+}
+
+impl<'a> Check<'a> {
+    fn new(inp: &'a TuneInput<'a>) -> Self {
+        Self {
+            inp,
+            rows: inp.qp.rows(),
+            b: inp.qp.bounds(inp.x_trim),
+        }
+    }
+
+    /// The first-input error and the excess state violation (infinite
+    /// where not finite) of one complete solve from sample `r`.
+    fn errors(&self, run: &dyn AdmmRunner, r: &Reference) -> (f64, f64) {
+        let inp = self.inp;
+        let x: Vec<f64> = inp.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
+        let a = run.run(&x, inp.x_trim, &mut run.memory(), None);
+        let err = inf_dist(&a.u0, &r.u0);
+        let excess = if inp.qp.state_h.is_empty() {
+            0.0
+        } else {
+            let plan: Vec<f64> = a.plan.concat();
+            (violation(inp.qp, &self.rows, &self.b, &plan, &r.dx) - r.violation).max(0.0)
+        };
+        let fin = |v: f64| if v.is_finite() { v } else { f64::INFINITY };
+        (fin(err), fin(excess))
+    }
+}
+
 /// [`Curves`] with the complete solves of `kmax` iterations only (the
 /// entries before are infinite): what a given count is checked on.
 fn finals(inp: &TuneInput<'_>, run: &dyn AdmmRunner, refs: &[Reference], kmax: u32) -> Curves {
-    let rows = inp.qp.rows();
-    let b = inp.qp.bounds(inp.x_trim);
-    let with_states = !inp.qp.state_h.is_empty();
-    let fin = |v: f64| if v.is_finite() { v } else { f64::INFINITY };
+    let check = Check::new(inp);
     refs.par_iter()
         .map(|r| {
-            let x: Vec<f64> = inp.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
-            let a = run.run(&x, inp.x_trim, &mut run.memory(), None);
-            let err = inf_dist(&a.u0, &r.u0);
-            let excess = if with_states {
-                let plan: Vec<f64> = a.plan.concat();
-                (violation(inp.qp, &rows, &b, &plan, &r.dx) - r.violation).max(0.0)
-            } else {
-                0.0
-            };
             let mut e = vec![(f64::INFINITY, f64::INFINITY); kmax as usize];
             if let Some(last) = e.last_mut() {
-                *last = (fin(err), fin(excess));
+                *last = check.errors(run, r);
             }
             e
         })
@@ -383,19 +405,9 @@ pub(crate) fn all_within(
     (tolerance, state_tolerance): (f64, f64),
 ) -> Result<bool, MpcError> {
     let run = inp.runner(t)?;
-    let rows = inp.qp.rows();
-    let b = inp.qp.bounds(inp.x_trim);
-    let with_states = !inp.qp.state_h.is_empty();
+    let check = Check::new(inp);
     Ok(refs.par_iter().all(|r| {
-        let x: Vec<f64> = inp.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
-        let a = run.run(&x, inp.x_trim, &mut run.memory(), None);
-        let err = inf_dist(&a.u0, &r.u0);
-        let excess = if with_states {
-            let plan: Vec<f64> = a.plan.concat();
-            (violation(inp.qp, &rows, &b, &plan, &r.dx) - r.violation).max(0.0)
-        } else {
-            0.0
-        };
+        let (err, excess) = check.errors(run.as_ref(), r);
         err <= tolerance && excess <= state_tolerance
     }))
 }
@@ -403,23 +415,9 @@ pub(crate) fn all_within(
 /// The worst first-input error and excess state violation of complete
 /// solves (iterations and polish) over `refs`.
 fn final_errors(inp: &TuneInput<'_>, run: &dyn AdmmRunner, refs: &[Reference]) -> (f64, f64) {
-    let rows = inp.qp.rows();
-    let b = inp.qp.bounds(inp.x_trim);
-    let with_states = !inp.qp.state_h.is_empty();
+    let check = Check::new(inp);
     refs.par_iter()
-        .map(|r| {
-            let x: Vec<f64> = inp.x_trim.iter().zip(&r.dx).map(|(a, b)| a + b).collect();
-            let a = run.run(&x, inp.x_trim, &mut run.memory(), None);
-            let err = inf_dist(&a.u0, &r.u0);
-            let excess = if with_states {
-                let plan: Vec<f64> = a.plan.concat();
-                (violation(inp.qp, &rows, &b, &plan, &r.dx) - r.violation).max(0.0)
-            } else {
-                0.0
-            };
-            let fin = |v: f64| if v.is_finite() { v } else { f64::INFINITY };
-            (fin(err), fin(excess))
-        })
+        .map(|r| check.errors(run, r))
         .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)))
 }
 
